@@ -33,7 +33,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import can  # noqa: E402
 
-from bridges.can import CanLink  # noqa: E402
+from wmr_hil.bridges.can import CanLink  # noqa: E402
 from wmr_hil.controllers import Controller, ControllerSpec  # noqa: E402
 from wmr_hil.loop import run_lockstep, run_realtime  # noqa: E402
 from wmr_hil.metrics import MetricsAccumulator  # noqa: E402

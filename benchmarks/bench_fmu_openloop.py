@@ -119,7 +119,7 @@ def bench_raw_ctypes(n_steps: int = 40000, fmi_version: str = "2.0", repeat: int
 
 def bench_fmu_link(n_steps: int = 40000, plant_config=None, repeat: int = 3) -> float:
     """µs/step of ``FmuLink.exchange`` (torques in, Measurement out)."""
-    from bridges.fmu import FmuLink
+    from wmr_hil.bridges.fmu import FmuLink
     from wmr_hil.params import InitialState, RobotParams
 
     with FmuLink(RobotParams(), InitialState(), plant_config) as link:

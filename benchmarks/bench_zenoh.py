@@ -26,7 +26,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from bridges.zenoh import ZenohLink  # noqa: E402
+from wmr_hil.bridges.zenoh import ZenohLink  # noqa: E402
 from wmr_hil.clock import WallClock  # noqa: E402
 from wmr_hil.controllers import Controller, ControllerSpec  # noqa: E402
 from wmr_hil.loop import run_realtime  # noqa: E402

@@ -55,12 +55,12 @@ from wmr_hil.exceptions import (
 )
 from wmr_hil.link import Link
 from wmr_hil.params import InitialState, RobotParams
+from wmr_hil.resources import config_path
 from wmr_hil.signals import PLANT_CHANNELS, Measurement
 
 log = logging.getLogger(__name__)
 
-REPO_ROOT = Path(__file__).resolve().parent.parent
-CAN_CONFIG_DIR = REPO_ROOT / "configs" / "can"
+CAN_CONFIG_DIR = config_path("can")
 DEFAULT_CONFIG = CAN_CONFIG_DIR / "can.toml"
 DEFAULT_DBC = CAN_CONFIG_DIR / "wmr.dbc"
 
@@ -488,7 +488,7 @@ def make_plant_factory(plant: str, robot: RobotParams, initial: InitialState,
         from wmr_hil.plant import ReferencePlantLink
         return lambda: ReferencePlantLink(robot, initial, rk4_step_s)
     if plant == "fmu":
-        from bridges.fmu import FmuLink
+        from .fmu import FmuLink
         return lambda: FmuLink(robot, initial, plant_config=plant_config, rk4_step_s=rk4_step_s)
     raise LinkInitializationError(f"link.plant: must be one of fmu, reference, got {plant!r}")
 
@@ -507,6 +507,12 @@ class _FrameLog:
             self.writer = can.Logger(str(p))
         except Exception as exc:
             raise LinkInitializationError(f"log_file: cannot open {str(path)!r}: {exc}") from exc
+        if p.suffix.lower() == ".blf":
+            # BLF stores a 16-bit channel number, which python-can takes from the channel
+            # name's trailing digits ('test-<uuid>' may end in a huge one): number it 1
+            from can.util import channel2int
+            n = channel2int(channel)
+            channel = n if n is not None and 0 <= n <= 0xFFFF else 1
         self.channel = channel
         self.lock = threading.Lock()
 
@@ -518,6 +524,7 @@ class _FrameLog:
             self.writer.on_message_received(msg)
 
     def rx(self, msg: can.Message) -> None:
+        msg.channel = self.channel
         with self.lock:
             self.writer.on_message_received(msg)
 
@@ -875,13 +882,11 @@ class CanLink(Link):
                 raise LinkInitializationError(
                     "link.node: 'process' cannot serve the virtual interface (it exists inside one "
                     "process only); use node='thread', or a real bus such as socketcan vcan0")
-            cmd = [sys.executable, "-m", "bridges.can", "node", *node_cli_args(
+            cmd = [sys.executable, "-m", "wmr_hil.bridges.can", "node", *node_cli_args(
                 s, self.robot, self.initial, plant_config, rk4_step_s)]
-            env = dict(os.environ)
-            env["PYTHONPATH"] = os.pathsep.join(p for p in (str(REPO_ROOT), env.get("PYTHONPATH")) if p)
             try:
-                self._proc = subprocess.Popen(cmd, cwd=str(REPO_ROOT), env=env,
-                                              stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL)
+                self._proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL,
+                                              stdout=subprocess.DEVNULL)
             except OSError as exc:
                 raise LinkInitializationError(f"link.node: cannot start {cmd[:4]}: {exc}") from exc
 

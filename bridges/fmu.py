@@ -53,12 +53,12 @@ from wmr_hil.exceptions import (
 )
 from wmr_hil.link import Link
 from wmr_hil.params import InitialState, RobotParams
+from wmr_hil.resources import config_path
 from wmr_hil.signals import PLANT_CHANNELS, Measurement
 
 log = logging.getLogger(__name__)
 
-REPO_ROOT = Path(__file__).resolve().parent.parent
-PLANTS_DIR = REPO_ROOT / "configs" / "plants"
+PLANTS_DIR = config_path("plants")
 DEFAULT_PLANT_CONFIG = PLANTS_DIR / "wmr_plant_fmi2.toml"
 BUILTIN_PREFIX = "builtin:"
 BUILTIN_MODELS = ("wmr_plant",)

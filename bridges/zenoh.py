@@ -43,10 +43,10 @@ from wmr_hil.exceptions import (ConfigError, LinkInitializationError, LinkOperat
                                 LinkTimeoutError, PlantError, UnsupportedChannelError)
 from wmr_hil.link import Link
 from wmr_hil.params import InitialState, RobotParams
+from wmr_hil.resources import config_path
 from wmr_hil.signals import Measurement
 
-REPO_ROOT = Path(__file__).resolve().parents[1]
-DEFAULT_SESSION_CONFIG = REPO_ROOT / "configs" / "zenoh" / "session.json5"
+DEFAULT_SESSION_CONFIG = config_path("zenoh", "session.json5")
 
 # --------------------------------------------------------------------------- keys
 
@@ -304,7 +304,7 @@ def make_plant(kind: str, robot: RobotParams, initial: InitialState, plant_confi
         return ReferencePlantLink(robot, initial, rk4_step_s=rk4_step_s)
     if kind == "fmu":
         try:
-            from bridges.fmu import FmuLink
+            from .fmu import FmuLink
         except ImportError as exc:
             raise LinkInitializationError(f"zenoh node: plant 'fmu' needs bridges.fmu.FmuLink: {exc}") from exc
         return FmuLink(robot, initial, plant_config=plant_config, rk4_step_s=rk4_step_s)
@@ -728,7 +728,7 @@ class ZenohLink(Link):
             raise LinkInitializationError(
                 f"zenoh: node='process' needs plant_config as a file path, got "
                 f"{type(plant_config).__name__}; use node='thread' to pass an object")
-        cmd = [sys.executable, "-m", "bridges.zenoh", "node",
+        cmd = [sys.executable, "-m", "wmr_hil.bridges.zenoh", "node",
                "--robot-id", self.keys.robot_id, "--plant", self.plant_kind,
                "--listen", node_ep, "--no-connect",
                "--robot-json", json.dumps(asdict(self.robot)),
@@ -739,11 +739,9 @@ class ZenohLink(Link):
             cmd += ["--session-config", str(self._session_config_path)]
         if plant_config is not None:
             cmd += ["--plant-config", str(plant_config)]
-        env = dict(os.environ)
-        env["PYTHONPATH"] = str(REPO_ROOT) + os.pathsep + env.get("PYTHONPATH", "")
         self._stderr = tempfile.TemporaryFile()
         self._proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=self._stderr,
-                                      stdin=subprocess.DEVNULL, cwd=str(REPO_ROOT), env=env)
+                                      stdin=subprocess.DEVNULL)
         out = self._proc.stdout
         line = b""
         while not line.endswith(b"\n"):

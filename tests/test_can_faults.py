@@ -5,7 +5,7 @@ import uuid
 import can
 import pytest
 
-from bridges.can import FaultInjectingBus
+from wmr_hil.bridges.can import FaultInjectingBus
 from wmr_hil.faults import FaultSpec, _Active
 
 pytestmark = pytest.mark.can

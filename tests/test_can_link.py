@@ -15,7 +15,7 @@ from can.interfaces.virtual import VirtualBus
 import cantools
 import pytest
 
-from bridges.can import DEFAULT_DBC, CanDriveNode, CanLink, make_plant_factory
+from wmr_hil.bridges.can import DEFAULT_DBC, CanDriveNode, CanLink, make_plant_factory
 from wmr_hil.controllers import Controller, ControllerSpec
 from wmr_hil.exceptions import (
     LinkInitializationError,
@@ -413,7 +413,7 @@ def test_wall_mode_exchanges_without_blocking(bus_cfg):
 
 @pytest.mark.fmu
 def test_node_serves_the_plant_fmu_like_the_fmu_link():
-    from bridges.fmu import FmuLink
+    from wmr_hil.bridges.fmu import FmuLink
     fmu = run(FmuLink(ROBOT, INITIAL), 2.0, 1.0)
     cfg = {"interface": "virtual", "channel": f"wmr-fmu-{uuid.uuid4().hex[:6]}"}
     res = run(CanLink(ROBOT, INITIAL, DT, **cfg, plant="fmu"), 2.0, 1.0)

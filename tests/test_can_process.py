@@ -13,7 +13,7 @@ from dataclasses import asdict
 import can
 import pytest
 
-from bridges.can import REPO_ROOT, CanLink
+from wmr_hil.bridges.can import CanLink
 from wmr_hil.metrics import MetricsAccumulator
 from wmr_hil.loop import run_lockstep
 from wmr_hil.params import InitialState, RobotParams
@@ -48,7 +48,7 @@ def _node_cmd(*extra: str) -> list[str]:
 
 def test_cli_bridge_node_serves_a_lockstep_run():
     ref = _run(ReferencePlantLink(RobotParams(), InitialState()))
-    proc = subprocess.Popen(_node_cmd(), cwd=REPO_ROOT, stdin=subprocess.DEVNULL,
+    proc = subprocess.Popen(_node_cmd(), stdin=subprocess.DEVNULL,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     try:
         link = CanLink(RobotParams(), InitialState(), DT, **BUS, node="external",

@@ -8,7 +8,7 @@ import warnings
 import cantools
 import pytest
 
-from bridges.can import (
+from wmr_hil.bridges.can import (
     DEFAULT_DBC,
     CanLink,
     Protocol,

@@ -8,7 +8,7 @@ import uuid
 
 import pytest
 
-from bridges.can import CanLink
+from wmr_hil.bridges.can import CanLink
 from wmr_hil.loop import run_realtime
 from wmr_hil.metrics import MetricsAccumulator
 

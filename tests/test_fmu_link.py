@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from bridges.fmu import FmuLink, FmuMappingError, load_mapping
+from wmr_hil.bridges.fmu import FmuLink, FmuMappingError, load_mapping
 from wmr_hil.exceptions import (
     ConfigError,
     LinkInitializationError,

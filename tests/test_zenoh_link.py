@@ -99,7 +99,7 @@ def test_lockstep_two_processes_matches_reference_plant():
 
 
 def test_lockstep_over_zenoh_matches_fmu_link():
-    fmu = pytest.importorskip("bridges.fmu")
+    fmu = pytest.importorskip("wmr_hil.bridges.fmu")
     try:
         direct = fmu.FmuLink(RobotParams(), InitialState())
     except Exception as exc:  # no compiler / FMU on this machine

@@ -81,9 +81,11 @@ def _plant_options(args: argparse.Namespace) -> dict[str, Any]:
     return opts
 
 
-def _load(args: argparse.Namespace):
+def _load(args: argparse.Namespace, scenario: str | None = None):
     from .config import load_scenario
-    return load_scenario(args.scenario, robot_path=args.robot, controllers_path=args.controllers)
+    from .resources import resolve_scenario
+    path = resolve_scenario(args.scenario if scenario is None else scenario)
+    return load_scenario(path, robot_path=args.robot, controllers_path=args.controllers)
 
 
 def cmd_run(args: argparse.Namespace) -> int:
@@ -133,13 +135,12 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
-    from .config import load_scenario
     from .exceptions import LinkInitializationError
     from .runner import compare
     names = tuple(n.strip() for n in args.controllers_list.split(",") if n.strip())
     docs, bad = [], 0
     for path in args.scenario:
-        sc = load_scenario(path, robot_path=args.robot, controllers_path=args.controllers)
+        sc = _load(args, path)
         for n in names:
             sc.controller(n)
         record = args.record
@@ -180,12 +181,26 @@ def cmd_plot(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_scenarios(args: argparse.Namespace) -> int:
+    import tomllib
+
+    from .resources import packaged_scenarios
+    for name, path in packaged_scenarios().items():
+        try:
+            desc = tomllib.loads(path.read_text(encoding="utf-8")).get("description", "")
+        except (OSError, tomllib.TOMLDecodeError) as exc:
+            desc = f"(unreadable: {exc})"
+        print(f"{name:<20} {desc}")
+    return 0
+
+
 def cmd_validate(args: argparse.Namespace) -> int:
     from .config import load_scenario
+    from .resources import resolve_scenario
     bad = 0
     for f in args.files:
         try:
-            load_scenario(f)
+            load_scenario(resolve_scenario(f))
             print(f"{f}: ok")
         except ConfigError as exc:
             bad += 1
@@ -202,9 +217,11 @@ def cmd_fmu_build(args: argparse.Namespace) -> int:
 
 def _add_scenario_args(p: argparse.ArgumentParser, many: bool = False) -> None:
     if many:
-        p.add_argument("scenario", nargs="+", help="scenario file(s), e.g. configs/scenarios/case2.toml")
+        p.add_argument("scenario", nargs="+", help="scenario file(s) or packaged scenario name(s), e.g. case2 or "
+                            "configs/scenarios/case2.toml ('wmr-hil scenarios' lists them)")
     else:
-        p.add_argument("scenario", help="scenario file, e.g. configs/scenarios/case2.toml")
+        p.add_argument("scenario", help="scenario file or packaged scenario name, e.g. case2 "
+                                        "('wmr-hil scenarios' lists them)")
     p.add_argument("--plant", choices=PLANTS, default="fmu",
                    help="plant link (default: fmu, the project's own plant FMU, built on first "
                         "use; reference: the pure-Python plant)")
@@ -256,6 +273,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", help="output folder (default: next to the first recording)")
     p.set_defaults(func=cmd_plot)
 
+    p = sub.add_parser("scenarios", help="list the packaged scenarios (usable by name)")
+    p.set_defaults(func=cmd_scenarios)
+
     p = sub.add_parser("validate", help="check scenario files (and the files they use)")
     p.add_argument("files", nargs="+")
     p.set_defaults(func=cmd_validate)
@@ -271,7 +291,7 @@ def build_parser() -> argparse.ArgumentParser:
     bsub = p.add_subparsers(dest="bridge", required=True)
     for mod in ("can", "zenoh"):
         try:
-            module = __import__(f"bridges.{mod}", fromlist=["register_cli"])
+            module = __import__(f"wmr_hil.bridges.{mod}", fromlist=["register_cli"])
         except ImportError:
             continue
         reg = getattr(module, "register_cli", None)

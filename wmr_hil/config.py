@@ -18,9 +18,9 @@ from .controllers import ControllerSpec
 from .exceptions import ConfigError
 from .params import InitialState, RobotParams
 from .faults import FaultSpec, check_spec
+from .resources import configs_dir
 from .trajectories import Trajectory, make_trajectory
 
-PACKAGE_CONFIGS = Path(__file__).resolve().parent.parent / "configs"
 
 _STRICT = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
 
@@ -316,7 +316,7 @@ def load_scenario(path: str | Path, robot_path: str | Path | None = None,
 
     The robot and controllers files are, in order: the argument, the scenario's own
     ``robot``/``controllers`` key (relative to the scenario), ``robot.toml`` /
-    ``controllers.toml`` in the scenario's parent folder, the project's ``configs/``.
+    ``controllers.toml`` in the scenario's parent folder, the packaged ``configs/``.
     """
     p = Path(path)
     raw = _read_toml(p)
@@ -353,10 +353,10 @@ def load_scenario(path: str | Path, robot_path: str | Path | None = None,
             return Path(arg)
         if key is not None:
             return (p.parent / key).resolve()
-        for cand in (p.parent.parent / fname, p.parent / fname, PACKAGE_CONFIGS / fname):
+        for cand in (p.parent.parent / fname, p.parent / fname, configs_dir() / fname):
             if cand.exists():
                 return cand
-        return PACKAGE_CONFIGS / fname
+        return configs_dir() / fname
 
     rp = pick(robot_path, model.robot, "robot.toml")
     cp = pick(controllers_path, model.controllers, "controllers.toml")

@@ -30,9 +30,10 @@ import zipfile
 from pathlib import Path
 
 from .exceptions import LinkInitializationError
+from .resources import fmu_sources_dir
 
 #: the project's own plant FMU sources
-SOURCE_DIR = Path(__file__).resolve().parent.parent / "fmus" / "wmr_plant"
+SOURCE_DIR = fmu_sources_dir("wmr_plant")
 MODEL_NAME = "wmr_plant"
 FMI_VERSIONS = ("2.0", "3.0")
 #: -ffp-contract=off: no fused multiply-add, so the C arithmetic rounds like Python's

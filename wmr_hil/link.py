@@ -25,9 +25,9 @@ from .signals import Measurement
 #: transport (zenoh, CAN) only matters to whoever asks for it.
 BUILTIN_LINKS: dict[str, str] = {
     "reference": "wmr_hil.plant:ReferencePlantLink",
-    "fmu": "bridges.fmu:FmuLink",
-    "can": "bridges.can:CanLink",
-    "zenoh": "bridges.zenoh:ZenohLink",
+    "fmu": "wmr_hil.bridges.fmu:FmuLink",
+    "can": "wmr_hil.bridges.can:CanLink",
+    "zenoh": "wmr_hil.bridges.zenoh:ZenohLink",
 }
 
 #: Third parties add links through this entry-point group.

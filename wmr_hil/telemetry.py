@@ -23,7 +23,7 @@ class TelemetryPublisher:
     def __init__(self, session_config: str | Path | None = None, robot_id: str = "wmr1",
                  every_n_ticks: int = 10, *, listen: list[str] | None = None,
                  connect: list[str] | None = None):
-        from bridges.zenoh import ZenohTelemetryPublisher
+        from .bridges.zenoh import ZenohTelemetryPublisher
 
         self._pub = ZenohTelemetryPublisher(session_config, robot_id, every_n_ticks,
                                             listen=listen, connect=connect)

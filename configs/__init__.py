@@ -1,0 +1,1 @@
+"""Configuration files shipped with wmr-hil (package data, ``wmr_hil.configs``)."""
