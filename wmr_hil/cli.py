@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from .controllers import CONTROLLER_NAMES
-from .exceptions import ConfigError, WmrHilError
+from .exceptions import BadInputError, ConfigError, WmrHilError
 
 PLANTS = ("reference", "fmu", "can", "zenoh")
 
@@ -305,7 +305,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     try:
         return int(args.func(args) or 0)
-    except ConfigError as exc:
+    except BadInputError as exc:  # a value, file, flag, FMU or bus setting: exit 2
         print(f"error: {exc}", file=sys.stderr)
         return 2
     except WmrHilError as exc:

@@ -1,4 +1,10 @@
-"""One exception family. Messages name the field, the value and what was expected."""
+"""One exception family. Messages name the field, the value and what was expected.
+
+Exit codes follow the family (``wmr_hil.cli.main``): a :class:`BadInputError` (a config
+value, a file, a flag, an FMU or a bus setting the run cannot accept) exits 2; any other
+:class:`WmrHilError` (the run stopped: a link failure, the watchdog, a signal) exits 1.
+A new kind of refusal joins the first group by subclassing :class:`BadInputError`.
+"""
 
 from __future__ import annotations
 
@@ -7,7 +13,12 @@ class WmrHilError(Exception):
     """Base of every error this package raises on purpose."""
 
 
-class ConfigError(WmrHilError, ValueError):
+class BadInputError(WmrHilError):
+    """Bad input: something given to the run (a value, a file, a flag, an FMU, a bus
+    setting) that it cannot accept. The command line exits 2 on any of these."""
+
+
+class ConfigError(BadInputError, ValueError):
     """A configuration (file or object) is malformed or inconsistent.
 
     ``problems`` lists every problem found, each ``"field: message"``.
@@ -40,6 +51,12 @@ class LinkOperationError(LinkError):
     def __init__(self, message: str, t_s: float | None = None):
         self.t_s = t_s
         super().__init__(message if t_s is None else f"{message} (at t = {t_s:.6f} s)")
+
+
+class LinkConfigError(BadInputError, LinkInitializationError):
+    """A link refused what it was given, before anything ran: a broken or unsupported FMU,
+    a bus schedule the bitrate cannot carry, a DBC that is not the protocol's. Bad input
+    (exit 2), and still a :class:`LinkInitializationError` for code that catches those."""
 
 
 class LinkTimeoutError(LinkError, TimeoutError):
