@@ -1,0 +1,58 @@
+"""Bus load: worst-case bits of classic CAN frames and the load a control schedule puts on the bus."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from .protocol import Protocol
+from .settings import CYCLE_RX, CYCLE_TX, PLANT_FAULT_FRAMES
+
+def frame_bits_worst_case(dlc: int) -> int:
+    """Worst-case bits on the wire of one classic CAN data frame with an 11-bit id.
+
+    ``47 + 8 dlc`` bits of frame (SOF, id, control, data, CRC, delimiters, ACK, EOF, and
+    the 3-bit interframe space) plus the worst-case stuff bits ``floor((34 + 8 dlc - 1)/4)``
+    over the 34 + 8 dlc stuffable bits: Davis, Burns, Bril, Lukkien, "Controller Area
+    Network (CAN) schedulability analysis: Refuted, revisited and revised", Real-Time
+    Systems 35(3), 2007, sec. 3 (g = 34 for 11-bit ids). 8 bytes -> 135 bits.
+    """
+    if not 0 <= dlc <= 8:
+        raise ValueError(f"dlc: must be 0..8 for classic CAN, got {dlc!r}")
+    return 47 + 8 * dlc + (34 + 8 * dlc - 1) // 4
+
+
+def schedule_load(protocol: Protocol, rate_hz: float, bitrate_bps: int,
+                  heartbeat_hz: float = 10.0, warn: float = 0.70, refuse: float = 1.00) -> dict[str, Any]:
+    """The load the control schedule puts on the bus, worst-case stuffing.
+
+    Per tick: TorqueCmd, SYNC and the four feedback frames; the drive heartbeat at
+    ``heartbeat_hz``. Plant-fault frames are sent only when a value changes (a simulated
+    node only): ``load_with_plant_faults`` is the worst case of both every tick. The
+    verdict (``status``: ok / warn / refuse) is on the nominal ``load``.
+    """
+    per_tick = [(n, protocol.length(n), frame_bits_worst_case(protocol.length(n)))
+                for n in (*CYCLE_TX, *CYCLE_RX)]
+    pf = [(n, protocol.length(n), frame_bits_worst_case(protocol.length(n))) for n in PLANT_FAULT_FRAMES]
+    hb_bits = frame_bits_worst_case(protocol.length("HeartbeatDrive"))
+    bits_tick = sum(b for _, _, b in per_tick)
+    bits_s = bits_tick * rate_hz + hb_bits * heartbeat_hz
+    pf_bits_s = sum(b for _, _, b in pf) * rate_hz
+    load = bits_s / bitrate_bps
+    status = "refuse" if load > refuse else "warn" if load > warn else "ok"
+    return {
+        "rate_hz": rate_hz, "bitrate_bps": bitrate_bps,
+        "frames_per_tick": [{"name": n, "dlc": d, "bits_worst_case": b} for n, d, b in per_tick],
+        "bits_per_tick": bits_tick,
+        "heartbeat": {"name": "HeartbeatDrive", "hz": heartbeat_hz, "bits_worst_case": hb_bits},
+        "bits_per_s": bits_s, "load": load, "load_percent": 100.0 * load,
+        "plant_fault_frames": [{"name": n, "dlc": d, "bits_worst_case": b} for n, d, b in pf],
+        "load_with_plant_faults": (bits_s + pf_bits_s) / bitrate_bps,
+        "warn_above": warn, "refuse_above": refuse, "status": status,
+    }
+
+
+def _load_text(d: dict[str, Any]) -> str:
+    return (f"{d['bits_per_tick']} bit/tick x {d['rate_hz']:g} Hz + heartbeat = "
+            f"{d['bits_per_s']:.0f} bit/s on {d['bitrate_bps']} bit/s: {d['load_percent']:.1f} % "
+            f"(worst-case stuffing; {100 * d['load_with_plant_faults']:.1f} % with plant-fault "
+            f"frames every tick)")

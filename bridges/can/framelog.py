@@ -1,0 +1,51 @@
+"""The frame log: every frame of a link, both ways, to a python-can writer (.blf .asc .log)."""
+
+from __future__ import annotations
+
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import can
+
+from wmr_hil.exceptions import LinkInitializationError
+
+class _FrameLog:
+    """Every frame, both ways, through a python-can writer chosen by suffix (.blf .asc .log)."""
+
+    SUFFIXES = (".blf", ".asc", ".log")
+
+    def __init__(self, path: str | Path, channel: Any):
+        p = Path(path)
+        if p.suffix.lower() not in self.SUFFIXES:
+            raise LinkInitializationError(
+                f"log_file: must end in {', '.join(self.SUFFIXES)}, got {str(path)!r}")
+        try:
+            self.writer = can.Logger(str(p))
+        except Exception as exc:
+            raise LinkInitializationError(f"log_file: cannot open {str(path)!r}: {exc}") from exc
+        if p.suffix.lower() == ".blf":
+            # BLF stores a 16-bit channel number, which python-can takes from the channel
+            # name's trailing digits ('test-<uuid>' may end in a huge one): number it 1
+            from can.util import channel2int
+            n = channel2int(channel)
+            channel = n if n is not None and 0 <= n <= 0xFFFF else 1
+        self.channel = channel
+        self.lock = threading.Lock()
+
+    def tx(self, msg: can.Message) -> None:
+        msg.timestamp = time.time()
+        msg.is_rx = False
+        msg.channel = self.channel
+        with self.lock:
+            self.writer.on_message_received(msg)
+
+    def rx(self, msg: can.Message) -> None:
+        msg.channel = self.channel
+        with self.lock:
+            self.writer.on_message_received(msg)
+
+    def close(self) -> None:
+        with self.lock:
+            self.writer.stop()

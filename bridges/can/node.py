@@ -1,0 +1,262 @@
+"""The plant end of the ``wmr`` protocol: a simulated two-wheel motor-driver node (and its
+localisation) serving a plant link on the bus, as a thread or in its own process."""
+
+from __future__ import annotations
+
+import collections
+import logging
+import math
+import threading
+import time
+from pathlib import Path
+from typing import Any, Callable
+
+import can
+
+from wmr_hil.link import Link
+from wmr_hil.signals import Measurement
+
+from .faultbus import open_bus
+from .plants import channel_mask
+from .protocol import Protocol
+from .settings import (
+    CMD_START,
+    CMD_STOP,
+    DEFAULT_DBC,
+    FAULT_BAD_FRAME,
+    FAULT_ERROR_FRAME,
+    FAULT_PLANT,
+    FAULT_SYNC_GAP,
+    MODE_CODE,
+    NMT_OPERATIONAL,
+    NMT_PRE_OPERATIONAL,
+    NMT_STOPPED,
+    PLANT_FAULT_FRAMES,
+)
+
+log = logging.getLogger(__name__)
+
+
+class CanDriveNode:
+    """A simulated two-wheel motor-driver node (and localisation) serving a plant link.
+
+    Latches TorqueCmd, honours the plant-fault frames, and on every SYNC steps its plant
+    (lockstep: by the commanded dt; wall: by the time since its last step on its own
+    ``perf_counter_ns`` clock, at most ``max_wall_step_s``) and answers with the four
+    feedback frames carrying the SYNC counter. Sends HeartbeatDrive at ``heartbeat_hz``
+    and at once after a NodeCommand. Bad frames are counted, never fatal.
+    """
+
+    def __init__(self, plant_factory: Callable[[], Link], *, interface: str = "virtual",
+                 channel: str = "vcan0", bitrate: int | None = None, drive_node_id: int = 1,
+                 localisation_node_id: int = 2, heartbeat_hz: float = 10.0,
+                 counts_per_rev: int = 4096, max_wall_step_s: float = 0.05,
+                 dbc: str | Path = DEFAULT_DBC, bus: can.BusABC | None = None):
+        self.proto = Protocol(dbc, drive_node_id, localisation_node_id)
+        self._factory = plant_factory
+        self.plant = plant_factory()
+        self._plant_started = False
+        self.heartbeat_period_s = 1.0 / heartbeat_hz
+        self.counts_per_rev = counts_per_rev
+        self.max_wall_step_ns = int(max_wall_step_s * 1e9)
+        self._own_bus = bus is None
+        self.bus = bus if bus is not None else open_bus(interface, channel, bitrate)
+        self.state = NMT_PRE_OPERATIONAL
+        self.mode = "lockstep"
+        self.dt_s = 1e-3
+        self.config_seq = 0
+        self.fault_flags = 0
+        self.tau = [0.0, 0.0]
+        self._pf: dict[str, float] = {}
+        self._angle = [0.0, 0.0]
+        self._last_sync: int | None = None
+        self._last_step_ns = 0
+        self.counts = collections.Counter()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._closed = False
+        p = self.proto
+        self._id = {n: p.frame_id[n] for n in p.frame_id}
+        self._m = p.msg
+        self._handlers = {p.frame_id["SYNC"]: self._on_sync, p.frame_id["TorqueCmd"]: self._on_torque,
+                          p.frame_id["PlantFaultMass"]: self._on_plant_fault,
+                          p.frame_id["PlantFaultLoss"]: self._on_plant_fault,
+                          p.frame_id["NodeCommand"]: self._on_command}
+
+    # lifecycle
+    def start_thread(self) -> "CanDriveNode":
+        self._thread = threading.Thread(target=self.serve, name="can-drive-node", daemon=True)
+        self._thread.start()
+        return self
+
+    def request_stop(self) -> None:
+        self._stop.set()
+
+    def stop(self, timeout_s: float = 5.0) -> None:
+        """Stop serving (joins the thread), release the plant and the bus. Safe twice."""
+        self._stop.set()
+        if self._thread is not None and self._thread is not threading.current_thread():
+            self._thread.join(timeout_s)
+        self._close()
+
+    def _close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            self.plant.shutdown()
+        finally:
+            if self._own_bus:
+                self.bus.shutdown()
+
+    def serve(self, duration_s: float | None = None) -> None:
+        """Serve until :meth:`request_stop` (or ``duration_s``): the node's main loop."""
+        recv = self.bus.recv
+        handlers = self._handlers
+        end = None if duration_s is None else time.monotonic() + duration_s
+        next_hb = time.monotonic()
+        try:
+            while not self._stop.is_set():
+                now = time.monotonic()
+                if now >= next_hb:
+                    self._send_heartbeat()
+                    next_hb = now + self.heartbeat_period_s
+                if end is not None and now >= end:
+                    break
+                msg = recv(min(0.1, max(0.0, next_hb - now)))
+                if msg is None:
+                    continue
+                self.counts["rx"] += 1
+                if msg.is_error_frame:
+                    self.counts["error_frames"] += 1
+                    self.fault_flags |= FAULT_ERROR_FRAME
+                    continue
+                h = None if (msg.is_extended_id or msg.is_remote_frame) else handlers.get(msg.arbitration_id)
+                if h is None:
+                    if msg.arbitration_id not in self.proto.name_of or msg.is_extended_id:
+                        self.counts["unknown_id"] += 1
+                    continue
+                name = self.proto.name_of[msg.arbitration_id]
+                m = self._m[name]
+                if len(msg.data) != m.length:
+                    self.counts["bad_length"] += 1
+                    self.fault_flags |= FAULT_BAD_FRAME
+                    continue
+                try:
+                    d = m.decode(msg.data, decode_choices=False)
+                except Exception:
+                    d = None
+                if d is None or not all(lo <= d[s] <= hi for s, lo, hi in self.proto.bounds[name]):
+                    self.counts["bad_payload"] += 1
+                    self.fault_flags |= FAULT_BAD_FRAME
+                    continue
+                h(name, d)
+        except can.CanError as exc:
+            if not self._stop.is_set():
+                log.error("can drive node: bus failed: %s", exc)
+        finally:
+            if self._thread is None:  # served in the caller's thread (a process node)
+                self._close()
+
+    # frames
+    def _send(self, name: str, data: dict[str, Any]) -> None:
+        self.bus.send(can.Message(arbitration_id=self._id[name], is_extended_id=False,
+                                  data=self._m[name].encode(data, strict=False)))
+        self.counts["tx"] += 1
+
+    def _send_heartbeat(self) -> None:
+        self._send("HeartbeatDrive", {
+            "nmt_state": self.state, "drive_mode": MODE_CODE[self.mode],
+            "fault_flags": self.fault_flags,
+            "plant_channels": channel_mask(self.plant.plant_channels),
+            "config_seq": self.config_seq})
+
+    def _on_command(self, _name: str, d: dict[str, Any]) -> None:
+        self.tau = [0.0, 0.0]
+        if d["command"] == CMD_START:
+            self.mode = "wall" if d["drive_mode"] == 1 else "lockstep"
+            self.dt_s = d["dt_ns"] / 1e9
+            self.fault_flags = 0
+            try:
+                if self._plant_started:  # a fresh plant for every run
+                    self.plant.shutdown()
+                    self.plant = self._factory()
+                self._plant_started = True
+                self._pf = {}
+                m = self.plant.start()
+            except Exception as exc:
+                log.error("can drive node: plant start failed: %s", exc)
+                self.fault_flags |= FAULT_PLANT
+                self.state = NMT_STOPPED
+                self.config_seq = d["config_seq"]
+                self._send_heartbeat()
+                return
+            self._angle = [0.0, 0.0]
+            self._last_sync = 0
+            self.state = NMT_OPERATIONAL
+            self.config_seq = d["config_seq"]
+            self._send_heartbeat()
+            self._answer(m, 0)
+            self._last_step_ns = time.perf_counter_ns()
+        elif d["command"] == CMD_STOP:
+            self.state = NMT_STOPPED
+            self.config_seq = d["config_seq"]
+            self._send_heartbeat()
+
+    def _on_torque(self, _name: str, d: dict[str, Any]) -> None:
+        self.tau = [d["tau_left_nm"], d["tau_right_nm"]]
+
+    def _on_plant_fault(self, name: str, d: dict[str, Any]) -> None:
+        offered = self.plant.plant_channels
+        for ch in PLANT_FAULT_FRAMES[name]:
+            if ch in offered and self._pf.get(ch) != d[ch]:
+                self.plant.set_plant_input(ch, d[ch])
+                self._pf[ch] = d[ch]
+
+    def _on_sync(self, _name: str, d: dict[str, Any]) -> None:
+        if self.state != NMT_OPERATIONAL:
+            return
+        c = d["sync_counter"]
+        if self._last_sync is not None and (c - self._last_sync) & 0xFF != 1:
+            self.counts["sync_gaps"] += 1
+            self.fault_flags |= FAULT_SYNC_GAP
+        self._last_sync = c
+        if self.mode == "lockstep":
+            h = self.dt_s
+        else:
+            now = time.perf_counter_ns()
+            h_ns = now - self._last_step_ns
+            self._last_step_ns = now
+            if h_ns > self.max_wall_step_ns:
+                self.counts["clamped_steps"] += 1
+                h_ns = self.max_wall_step_ns
+            h = h_ns / 1e9
+        try:
+            m = self.plant.exchange(self.tau[0], self.tau[1], h)
+            if not all(math.isfinite(v) for v in m):
+                raise ValueError(f"non-finite measurement {tuple(m)}")
+        except Exception as exc:
+            log.error("can drive node: plant step failed: %s", exc)
+            self.fault_flags |= FAULT_PLANT
+            self.state = NMT_STOPPED
+            self._send_heartbeat()
+            return
+        self.counts["steps"] += 1
+        a = self._angle
+        a[0] += m.wheel_left_radps * h
+        a[1] += m.wheel_right_radps * h
+        self._answer(m, c)
+
+    def _answer(self, m: Measurement, c: int) -> None:
+        k = self.counts_per_rev / (2.0 * math.pi)
+        el = (int(round(self._angle[0] * k)) + 0x8000) % 0x10000 - 0x8000
+        er = (int(round(self._angle[1] * k)) + 0x8000) % 0x10000 - 0x8000
+        self._send("WheelFbLeft", {"wheel_left_radps": m.wheel_left_radps,
+                                   "encoder_left_counts": el, "counter_left": c})
+        self._send("WheelFbRight", {"wheel_right_radps": m.wheel_right_radps,
+                                    "encoder_right_counts": er, "counter_right": c})
+        self._send("PoseXY", {"x_m": m.x_m, "y_m": m.y_m})
+        self._send("PoseTheta", {"theta_rad": m.theta_rad, "pose_counter": c})
+
+    def stats(self) -> dict[str, int]:
+        return dict(self.counts)

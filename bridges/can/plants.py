@@ -1,0 +1,29 @@
+"""What a simulated node serves: plant factories, and plant-channel bit masks on the wire."""
+
+from __future__ import annotations
+
+from typing import Any, Callable
+
+from wmr_hil.exceptions import LinkInitializationError
+from wmr_hil.link import Link
+from wmr_hil.params import InitialState, RobotParams
+from wmr_hil.signals import PLANT_CHANNELS
+
+def channel_mask(channels: frozenset[str] | set[str]) -> int:
+    return sum(1 << i for i, c in enumerate(PLANT_CHANNELS) if c in channels)
+
+
+def channels_of(mask: int) -> frozenset[str]:
+    return frozenset(c for i, c in enumerate(PLANT_CHANNELS) if mask >> i & 1)
+
+
+def make_plant_factory(plant: str, robot: RobotParams, initial: InitialState,
+                       plant_config: Any = None, rk4_step_s: float = 1e-3) -> Callable[[], Link]:
+    """A factory of the plant link a node serves: ``fmu`` (bridges.fmu) or ``reference``."""
+    if plant == "reference":
+        from wmr_hil.plant import ReferencePlantLink
+        return lambda: ReferencePlantLink(robot, initial, rk4_step_s)
+    if plant == "fmu":
+        from ..fmu import FmuLink
+        return lambda: FmuLink(robot, initial, plant_config=plant_config, rk4_step_s=rk4_step_s)
+    raise LinkInitializationError(f"link.plant: must be one of fmu, reference, got {plant!r}")

@@ -1,0 +1,65 @@
+"""The ``wmr`` protocol: ``configs/can/wmr.dbc`` with frame ids remapped to the configured node
+ids, all encoding and decoding through cantools."""
+
+from __future__ import annotations
+
+import collections
+from pathlib import Path
+from typing import Any, Mapping
+
+import can
+import cantools
+
+from wmr_hil.exceptions import LinkInitializationError
+
+from .settings import CYCLE_RX, CYCLE_TX, DEFAULT_DBC, NODE_OF, PLANT_FAULT_FRAMES
+
+# -- the protocol -----------------------------------------------------------------------------
+
+class Protocol:
+    """The DBC, with frame ids remapped to the configured node ids; Message objects fetched once.
+
+    A node-scoped frame id is ``(dbc_id & 0x780) | node_id`` (CANopen: 4-bit function
+    code, 7-bit node id); SYNC keeps its id.
+    """
+
+    def __init__(self, dbc: str | Path = DEFAULT_DBC, drive_node_id: int = 1,
+                 localisation_node_id: int = 2):
+        try:
+            self.db = cantools.database.load_file(str(dbc))
+        except Exception as exc:
+            raise LinkInitializationError(f"bus.dbc: cannot load {dbc}: {exc}") from exc
+        self.node_ids = {"drive": drive_node_id, "localisation": localisation_node_id}
+        needed = ("SYNC", *CYCLE_TX[:1], *CYCLE_RX, *PLANT_FAULT_FRAMES, "NodeCommand", "HeartbeatDrive")
+        missing = [n for n in needed if n not in {m.name for m in self.db.messages}]
+        if missing:
+            raise LinkInitializationError(f"bus.dbc: {dbc} lacks message(s) {', '.join(missing)}")
+        self.msg: dict[str, cantools.database.Message] = {n: self.db.get_message_by_name(n) for n in needed}
+        self.frame_id: dict[str, int] = {}
+        for n, m in self.msg.items():
+            node = NODE_OF.get(n)
+            fid = m.frame_id if node is None else (m.frame_id & 0x780) | self.node_ids[node]
+            self.frame_id[n] = fid
+        dup = collections.Counter(self.frame_id.values())
+        clash = sorted(n for n, f in self.frame_id.items() if dup[f] > 1)
+        if clash:
+            raise LinkInitializationError(
+                f"nodes: the node ids {self.node_ids} give frames {', '.join(clash)} the same id")
+        self.name_of = {f: n for n, f in self.frame_id.items()}
+        #: per message: (name, minimum, maximum) of every signal with bounds
+        self.bounds = {n: tuple((s.name, s.minimum, s.maximum) for s in m.signals
+                                if s.minimum is not None and s.maximum is not None)
+                       for n, m in self.msg.items()}
+
+    def length(self, name: str) -> int:
+        return self.msg[name].length
+
+    def frame(self, name: str, data: Mapping[str, float]) -> can.Message:
+        """An outgoing frame, encoded by cantools (strict: values within the DBC's bounds)."""
+        return can.Message(arbitration_id=self.frame_id[name], is_extended_id=False,
+                           data=self.msg[name].encode(dict(data)), is_rx=False)
+
+    def decode(self, frame_id: int, data: bytes) -> tuple[str, dict[str, Any]]:
+        """Decode a frame by its (remapped) id; raises ``KeyError`` for an unknown id."""
+        name = self.name_of[frame_id]
+        return name, self.msg[name].decode(bytes(data), decode_choices=False)

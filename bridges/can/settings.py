@@ -1,0 +1,162 @@
+"""CAN settings: what ``configs/can/can.toml`` sets, loaded and validated (every problem at once),
+and the constants both ends of the ``wmr`` protocol share."""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, fields, replace
+from pathlib import Path
+from typing import Any
+
+from wmr_hil.exceptions import ConfigError
+from wmr_hil.resources import config_path
+
+CAN_CONFIG_DIR = config_path("can")
+DEFAULT_CONFIG = CAN_CONFIG_DIR / "can.toml"
+DEFAULT_DBC = CAN_CONFIG_DIR / "wmr.dbc"
+
+#: never: python-can's udp_multicast leaves the loopback (house rule)
+FORBIDDEN_INTERFACES = ("udp_multicast",)
+
+# NodeCommand.command, HeartbeatDrive.nmt_state (CANopen NMT state values)
+CMD_START, CMD_STOP = 1, 2
+NMT_STOPPED, NMT_OPERATIONAL, NMT_PRE_OPERATIONAL = 4, 5, 127
+MODE_CODE = {"lockstep": 0, "wall": 1}
+# HeartbeatDrive.fault_flags
+FAULT_PLANT, FAULT_ERROR_FRAME, FAULT_BAD_FRAME, FAULT_SYNC_GAP = 1, 2, 4, 8
+
+#: the frames of one control cycle, in the order they are sent
+CYCLE_TX = ("TorqueCmd", "SYNC")
+CYCLE_RX = ("WheelFbLeft", "WheelFbRight", "PoseXY", "PoseTheta")
+PLANT_FAULT_FRAMES = {"PlantFaultMass": ("delta_mass_kg", "delta_inertia_kgm2"),
+                      "PlantFaultLoss": ("v_loss_frac", "omega_loss_frac")}
+#: messages whose frame id is function code | node id, and whose node
+NODE_OF = {"TorqueCmd": "drive", "PlantFaultMass": "drive", "PlantFaultLoss": "drive",
+           "WheelFbLeft": "drive", "WheelFbRight": "drive", "NodeCommand": "drive",
+           "HeartbeatDrive": "drive", "PoseXY": "localisation", "PoseTheta": "localisation"}
+DBC_NODE_IDS = {"drive": 1, "localisation": 2}
+
+# linux/can/error.h error classes, carried in an error frame's id
+_ERROR_CLASSES = ((0x001, "TX timeout"), (0x002, "lost arbitration"),
+                  (0x004, "controller problem"), (0x008, "protocol violation"),
+                  (0x010, "transceiver status"), (0x020, "no ACK on transmission"),
+                  (0x040, "bus-off"), (0x080, "bus error"), (0x100, "controller restarted"))
+
+
+# -- settings -------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class CanSettings:
+    """Everything ``configs/can/can.toml`` sets; units in the names."""
+
+    interface: str = "virtual"
+    channel: str = "vcan0"
+    bitrate: int = 1_000_000
+    dbc: str = str(DEFAULT_DBC)
+    drive_node_id: int = 1
+    localisation_node_id: int = 2
+    mode: str = "lockstep"
+    node: str = "thread"
+    plant: str = "fmu"
+    response_timeout_s: float = 1.0
+    start_timeout_s: float = 20.0
+    stale_after_s: float = 0.005
+    state_check_every: int = 100
+    load_warn: float = 0.70
+    load_refuse: float = 1.00
+    latency_samples: int = 65536
+    heartbeat_hz: float = 10.0
+    counts_per_rev: int = 4096
+    max_wall_step_s: float = 0.05
+
+
+#: can.toml section.key -> CanSettings field
+_TOML_KEYS = {
+    ("bus", "interface"): "interface", ("bus", "channel"): "channel",
+    ("bus", "bitrate"): "bitrate", ("bus", "dbc"): "dbc",
+    ("nodes", "drive"): "drive_node_id", ("nodes", "localisation"): "localisation_node_id",
+    **{("link", k): k for k in ("mode", "node", "plant", "response_timeout_s", "start_timeout_s",
+                                "stale_after_s", "state_check_every", "load_warn", "load_refuse",
+                                "latency_samples")},
+    **{("node", k): k for k in ("heartbeat_hz", "counts_per_rev", "max_wall_step_s")},
+}
+_FIELD_WHERE = {v: f"{s}.{k}" for (s, k), v in _TOML_KEYS.items()}
+_CHOICES = {"mode": ("lockstep", "wall"), "node": ("thread", "process", "external"),
+            "plant": ("fmu", "reference")}
+
+
+def load_settings(path: str | Path | None = None, **overrides: Any) -> CanSettings:
+    """Read ``can.toml`` (default: ``configs/can/can.toml``), apply the non-None overrides,
+    validate; every problem is reported at once (:class:`ConfigError`)."""
+    src = Path(path) if path is not None else DEFAULT_CONFIG
+    problems: list[str] = []
+    values: dict[str, Any] = {}
+    try:
+        raw = tomllib.loads(src.read_text(encoding="utf-8"))
+    except (OSError, tomllib.TOMLDecodeError) as exc:
+        raise ConfigError(f"cannot read CAN settings: {exc}", source=str(src)) from exc
+    for section, table in raw.items():
+        if not isinstance(table, dict):
+            problems.append(f"{section}: expected a table, got {table!r}")
+            continue
+        for key, val in table.items():
+            name = _TOML_KEYS.get((section, key))
+            if name is None:
+                known = ", ".join(f"{s}.{k}" for s, k in _TOML_KEYS)
+                problems.append(f"{section}.{key}: unknown key; known keys are: {known}")
+            else:
+                values[name] = val
+    if "dbc" in values and not Path(values["dbc"]).is_absolute():
+        values["dbc"] = str((src.parent / values["dbc"]).resolve())
+    for k, v in overrides.items():
+        if v is not None:
+            values[k] = v
+    types = {f.name: f.type for f in fields(CanSettings)}
+    clean: dict[str, Any] = {}
+    for name, val in values.items():
+        where = _FIELD_WHERE.get(name, name)
+        t = types[name]
+        if t == "str":
+            if isinstance(val, Path):
+                val = str(val)
+            if not isinstance(val, str) or not val:
+                problems.append(f"{where}: expected a non-empty string, got {val!r}")
+                continue
+        elif t == "int":
+            if isinstance(val, bool) or not isinstance(val, int):
+                problems.append(f"{where}: expected an integer, got {val!r}")
+                continue
+        elif t == "float":
+            if isinstance(val, bool) or not isinstance(val, (int, float)) or not math.isfinite(val):
+                problems.append(f"{where}: expected a finite number, got {val!r}")
+                continue
+            val = float(val)
+        clean[name] = val
+    s = replace(CanSettings(), **clean)
+    # bounds, once the types are right
+    def need(field: str, ok: bool, what: str) -> None:
+        if field in clean or field not in values:
+            if not ok:
+                problems.append(f"{_FIELD_WHERE.get(field, field)}: {what}, got {getattr(s, field)!r}")
+    need("interface", s.interface not in FORBIDDEN_INTERFACES,
+         "python-can's udp_multicast is not allowed (loopback only); use virtual or socketcan")
+    for f, choices in _CHOICES.items():
+        need(f, getattr(s, f) in choices, f"must be one of {', '.join(choices)}")
+    need("bitrate", 10_000 <= s.bitrate <= 1_000_000, "must be 10000..1000000 bit/s (classic CAN)")
+    for f in ("drive_node_id", "localisation_node_id"):
+        need(f, 1 <= getattr(s, f) <= 127, "must be a node id 1..127")
+    if s.drive_node_id == s.localisation_node_id:
+        problems.append(f"nodes.localisation: must differ from nodes.drive, both are {s.drive_node_id}")
+    for f in ("response_timeout_s", "start_timeout_s", "stale_after_s", "heartbeat_hz",
+              "max_wall_step_s", "load_warn", "load_refuse"):
+        need(f, getattr(s, f) > 0, "must be > 0")
+    for f in ("state_check_every", "latency_samples", "counts_per_rev"):
+        need(f, getattr(s, f) >= 1, "must be >= 1")
+    need("counts_per_rev", s.counts_per_rev <= 32768, "must be <= 32768 (a 16-bit encoder count)")
+    need("load_warn", s.load_warn <= s.load_refuse, f"must be <= link.load_refuse ({s.load_refuse})")
+    if not Path(s.dbc).is_file():
+        problems.append(f"bus.dbc: no such file {s.dbc!r}")
+    if problems:
+        raise ConfigError(problems, source=str(src))
+    return s
