@@ -1,0 +1,95 @@
+"""The FMU file: find it, read its model description, check it can be co-simulated here,
+extract and load its binary."""
+
+from __future__ import annotations
+
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from wmr_hil.exceptions import LinkInitializationError
+
+from .mapping import PlantMapping
+
+
+@dataclass(frozen=True)
+class FmuInfo:
+    """What the mapping's FMU file is (checked: an FMI 2.0/3.0 co-simulation FMU)."""
+
+    file: Path
+    model_description: Any
+    fmi_version: str  # "2.0" | "3.0"
+    model_identifier: str
+    binary: str  # archive member of this platform's shared library
+
+
+def inspect_fmu(mp: PlantMapping) -> FmuInfo:
+    """Find and check the mapping's FMU (file, archive, model description, version, binary)."""
+    import fmpy
+    from fmpy import read_model_description
+
+    where = f"{mp.source}: fmu.path"
+    fmu_file = Path(mp.fmu_file())
+    if not fmu_file.is_file():
+        raise LinkInitializationError(f"{where}: FMU file '{fmu_file}' not found")
+    if not zipfile.is_zipfile(fmu_file):
+        raise LinkInitializationError(f"{where}: '{fmu_file}' is not an FMU (not a ZIP archive)")
+    try:
+        md = read_model_description(str(fmu_file), validate=False)
+    except Exception as exc:
+        raise LinkInitializationError(
+            f"{where}: '{fmu_file}' is corrupt: cannot read modelDescription.xml: {exc}") from exc
+    version = md.fmiVersion or "?"
+    major = version.split(".")[0]
+    if major not in ("2", "3"):
+        raise LinkInitializationError(f"{where}: '{fmu_file}' is FMI {version}; FmuLink supports FMI 2.0 and 3.0")
+    if mp.fmi_version is not None and mp.fmi_version.split(".")[0] != major:
+        raise LinkInitializationError(
+            f"{mp.source}: fmu.fmi_version: mapping says {mp.fmi_version!r} but '{fmu_file}' is FMI {version}")
+    if md.coSimulation is None:
+        raise LinkInitializationError(
+            f"{where}: '{fmu_file}' ({md.modelName}) is a Model Exchange FMU only; "
+            f"FmuLink needs a Co-Simulation FMU")
+    ident = md.coSimulation.modelIdentifier
+    plat = fmpy.platform if major == "2" else fmpy.platform_tuple
+    binary = f"binaries/{plat}/{ident}{fmpy.sharedLibraryExtension}"
+    return FmuInfo(fmu_file, md, "2.0" if major == "2" else "3.0", ident, binary)
+
+
+def check_binary(mp: PlantMapping, info: FmuInfo) -> None:
+    """Refuse an FMU without a binary for this platform (naming what it has)."""
+    with zipfile.ZipFile(info.file) as zf:
+        names = zf.namelist()
+    if info.binary not in names:
+        have = sorted({n.split("/")[1] for n in names
+                       if n.startswith("binaries/") and n.count("/") >= 2 and n.split("/")[1]})
+        srcs = " (it carries sources: compile them with fmpy.build.build_platform_binary)" \
+            if any(n.startswith("sources/") and n.endswith(".c") for n in names) else ""
+        raise LinkInitializationError(
+            f"{mp.source}: fmu.path: '{info.file}' has no binary for this platform ({info.binary}); "
+            f"it has binaries for: {', '.join(have) or 'none'}{srcs}")
+
+
+def load_slave(mp: PlantMapping, info: FmuInfo, unzipdir: str):
+    """Extract the FMU into ``unzipdir`` and load its binary (an fmpy FMU2Slave/FMU3Slave)."""
+    import fmpy
+
+    where = f"{mp.source}: fmu.path"
+    try:
+        fmpy.extract(str(info.file), unzipdir)
+    except Exception as exc:
+        raise LinkInitializationError(f"{where}: cannot extract '{info.file}': {exc}") from exc
+    kwargs = dict(guid=info.model_description.guid, unzipDirectory=unzipdir,
+                  modelIdentifier=info.model_identifier,
+                  instanceName=mp.instance_name or info.model_identifier)
+    try:
+        if info.fmi_version == "2.0":
+            from fmpy.fmi2 import FMU2Slave
+
+            return FMU2Slave(**kwargs)
+        from fmpy.fmi3 import FMU3Slave
+
+        return FMU3Slave(**kwargs)
+    except Exception as exc:
+        raise LinkInitializationError(f"{where}: cannot load the FMU's binary {info.binary}: {exc}") from exc

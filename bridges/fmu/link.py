@@ -1,0 +1,291 @@
+"""The ``fmu`` link itself: instantiate, initialize, exchange in lockstep, shut down.
+
+Value references are resolved when the link is made; :meth:`FmuLink.exchange` calls the
+FMU's C functions directly on preallocated ctypes arrays.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import logging
+import math
+import shutil
+import tempfile
+from collections import deque
+from pathlib import Path
+from typing import Any, Mapping
+
+from wmr_hil.exceptions import LinkInitializationError, LinkOperationError, PlantError
+from wmr_hil.link import Link
+from wmr_hil.params import InitialState, RobotParams
+from wmr_hil.signals import Measurement
+
+from .archive import check_binary, inspect_fmu, load_slave
+from .calls import _LOG_SINKS, _fmi2_callbacks, _status_name, bind_functions
+from .exchange import FmuExchange
+from .mapping import MEASUREMENT_SIGNALS, LinkSettings, resolve_plant_config
+from .variables import lookup_variables
+
+log = logging.getLogger(__package__)
+
+
+class FmuLink(FmuExchange, Link):
+    """A co-simulation FMU stepped in lockstep; see :mod:`wmr_hil.bridges.fmu` for the mapping."""
+
+    name = "fmu"
+    time_mode = "lockstep"
+
+    def __init__(self, robot: RobotParams | None = None, initial: InitialState | None = None,
+                 plant_config: str | Path | Mapping[str, Any] | None = None,
+                 rk4_step_s: float = 1e-3, **_ignored: object):
+        self.robot = robot if robot is not None else RobotParams()
+        self.initial = initial if initial is not None else InitialState()
+        self.settings = LinkSettings(rk4_step_s=rk4_step_s)
+        self._slave = None
+        self._unzipdir: str | None = None
+        self._component = None
+        self._running = False
+        self._failed = False
+        self._messages: deque[str] = deque(maxlen=32)
+        self._t = 0.0
+        self._pending: dict[str, float] = {}
+        self.mapping = resolve_plant_config(plant_config)
+        try:
+            self._open()
+        except BaseException:
+            self._release()
+            raise
+
+    # -- set-up ---------------------------------------------------------------------------
+
+    def _open(self) -> None:
+        mp = self.mapping
+        info = inspect_fmu(mp)
+        self.fmu_file = info.file
+        self.model_description = info.model_description
+        self.fmi_version = info.fmi_version
+        check_binary(mp, info)
+        self._resolve(info.model_description)
+        # extract and load the shared library
+        self._unzipdir = tempfile.mkdtemp(prefix="wmr-hil-fmu-")
+        self._slave = load_slave(mp, info, self._unzipdir)
+        self._bind_functions()
+
+    def _resolve(self, md) -> None:
+        """Check every mapped name against the model description; build vr arrays."""
+        mp = self.mapping
+        found = lookup_variables(mp, md)
+        cmd, meas, chan, par = found.commands, found.measurements, found.plant_channels, found.parameters
+        vr_t = ctypes.c_uint
+        # commands: u = scale*ours + offset
+        cl, cr = mp.commands["tau_left_nm"], mp.commands["tau_right_nm"]
+        self._u_vr = (vr_t * 2)(cmd["tau_left_nm"].valueReference, cmd["tau_right_nm"].valueReference)
+        self._u_buf = (ctypes.c_double * 2)()
+        # torques and plant channels in one array: a changed channel rides with the next
+        # exchange's single set call instead of costing a call of its own
+        chan_names = list(mp.plant_channels)
+        self._nx = 2 + len(chan_names)
+        self._x_vr = (vr_t * self._nx)(cmd["tau_left_nm"].valueReference, cmd["tau_right_nm"].valueReference,
+                                       *(chan[k].valueReference for k in chan_names))
+        self._x_buf = (ctypes.c_double * self._nx)()
+        self._x_idx = {k: 2 + i for i, k in enumerate(chan_names)}
+        self._dirty = False
+        self._ucoef = (cl.scale, cl.offset, cr.scale, cr.offset)
+        # measurements: unique output vrs, then per-signal (index, scale, offset)
+        vrs: list[int] = []
+        idx: dict[str, int] = {}
+        for k in MEASUREMENT_SIGNALS:
+            if k in meas:
+                vr = meas[k].valueReference
+                if vr not in vrs:
+                    vrs.append(vr)
+                idx[k] = vrs.index(vr)
+        self._y_vr = (vr_t * len(vrs))(*vrs)
+        self._y_buf = (ctypes.c_double * len(vrs))()
+        self._ny = len(vrs)
+
+        def coef(k):
+            s = mp.measurements.get(k)
+            return (idx[k], s.scale, s.offset) if s is not None else (0, 0.0, 0.0)
+
+        self._derive_vw = not ("v_mps" in idx and "omega_radps" in idx)
+        self._derive_wheels = not ("wheel_left_radps" in idx and "wheel_right_radps" in idx)
+        self._ycoef = tuple(c for k in MEASUREMENT_SIGNALS for c in coef(k))
+        # the FMU's outputs are our measurement, in our order and units (our own FMU):
+        # no per-step arithmetic at all
+        self._identity = (not self._derive_vw and not self._derive_wheels
+                          and self._ycoef == tuple(c for i in range(7) for c in (i, 1.0, 0.0)))
+        self._out_names = {k: mp.measurements[k].variable for k in idx}
+        # plant channels
+        self._chan = {}
+        for k, s in mp.plant_channels.items():
+            self._chan[k] = ((vr_t * 1)(chan[k].valueReference), (ctypes.c_double * 1)(), s.scale, s.offset)
+        self.plant_channels = frozenset(self._chan)
+        self._params = [(k, par[k].valueReference) for k in mp.parameters]
+        self._names = {v.valueReference: v.name for v in md.modelVariables}
+
+    def _bind_functions(self) -> None:
+        """Private ctypes prototypes for the hot path (fmpy's wrappers allocate per call)."""
+        (self._set_fn, self._get_fn, self._step_fn), self._fn_names = bind_functions(
+            self._slave.dll, self.fmi_version)
+        self._ev = ctypes.c_bool()
+        self._term = ctypes.c_bool()
+        self._early = ctypes.c_bool()
+        self._last_t = ctypes.c_double()
+        self._step_extra = (ctypes.pointer(self._ev), ctypes.pointer(self._term),
+                            ctypes.pointer(self._early), ctypes.pointer(self._last_t))
+
+    # -- logging --------------------------------------------------------------------------
+
+    def _on_log(self, status: int, category: bytes | None, message: bytes | None) -> None:
+        text = (message or b"").decode("utf-8", "replace")
+        self._messages.append(text)
+        log.log(logging.ERROR if status >= 3 else logging.WARNING if status >= 1 else logging.DEBUG,
+                "FMU %s [%s] %s", self.fmu_file.name, _status_name(status), text)
+
+    def _on_log3(self, env, status, category, message) -> None:  # pragma: no cover - C callback
+        self._on_log(status, category, message)
+
+    def _fmu_says(self) -> str:
+        if not self._messages:
+            return ""
+        return ": FMU says: " + " | ".join(self._messages)
+
+    def _call_error(self, fn: str, status: int, t_s: float | None, exc_type=PlantError, what: str = ""):
+        from fmpy.fmi1 import FMICallException
+
+        self._failed = status >= 3
+        cause = FMICallException(function=fn, status=status)
+        msg = f"FMU '{self.fmu_file.name}': {fn}{what} failed with status {status} ({_status_name(status)})" \
+              + self._fmu_says()
+        self._messages.clear()
+        if issubclass(exc_type, LinkOperationError):
+            return exc_type(msg, t_s=t_s), cause
+        return exc_type(msg), cause
+
+    # -- Link API -------------------------------------------------------------------------
+
+    def start(self) -> Measurement:
+        """Instantiate (or reset), write parameters, initialize; return the first measurement."""
+        if self._is_shutdown:
+            raise LinkOperationError("fmu link: start() after shutdown()")
+        s = self._slave
+        self._messages.clear()
+        try:
+            if self._component is None:
+                if self.fmi_version == "2.0":
+                    self._token = id(self)
+                    _LOG_SINKS[self._token] = self
+                    self._callbacks = _fmi2_callbacks(self._token)
+                    s.instantiate(callbacks=self._callbacks)
+                else:
+                    s.instantiate(logMessage=self._on_log3)
+                self._component = s.component
+            else:
+                s.reset()
+        except Exception as exc:
+            raise LinkInitializationError(
+                f"{self.mapping.source}: cannot instantiate FMU '{self.fmu_file.name}': {exc}{self._fmu_says()}"
+            ) from exc
+        self._running = False
+        self._failed = False
+        self._t = 0.0
+        self._dt_plan = (None, 1, 0.0)
+        try:
+            values = [(vr, self.mapping.parameters[k].resolve(self.robot, self.initial, self.settings), k)
+                      for k, vr in self._params]
+            for vr, value, k in values:
+                self._set_scalar(vr, value, f"parameters.{k}", LinkInitializationError)
+            if self.fmi_version == "2.0":
+                s.setupExperiment(startTime=0.0)
+                s.enterInitializationMode()
+            else:
+                s.enterInitializationMode(startTime=0.0)
+            # zero torque and the held plant channels, before the first step
+            ub = self._u_buf
+            a, b, c, d = self._ucoef
+            ub[0], ub[1] = b, d
+            self._set_inputs("commands")
+            for ch, v in self._pending.items():
+                self._set_channel(ch, v)
+                _, _, scale, offset = self._chan[ch]
+                self._x_buf[self._x_idx[ch]] = scale * v + offset
+            self._dirty = False
+            s.exitInitializationMode()
+        except (LinkInitializationError, PlantError):
+            raise
+        except Exception as exc:
+            raise LinkInitializationError(
+                f"{self.mapping.source}: initializing FMU '{self.fmu_file.name}' failed: {exc}{self._fmu_says()}"
+            ) from exc
+        self._running = True
+        m = self._read(0.0)
+        self._check_initial(m)
+        return m
+
+    def _check_initial(self, m: Measurement) -> None:
+        """Refuse to run from a pose the FMU was not given (an unmapped initial.* field)."""
+        ini = self.initial
+        for k in ("x_m", "y_m", "theta_rad", "v_mps", "omega_radps"):
+            want, got = getattr(ini, k), getattr(m, k)
+            err = abs(got - want)
+            if k == "theta_rad":
+                err = abs(math.remainder(got - want, 2 * math.pi))
+            if err > 1e-9 * (1.0 + abs(want)):
+                raise LinkInitializationError(
+                    f"{self.mapping.source}: initial.{k} = {want!r} but FMU '{self.fmu_file.name}' starts at "
+                    f"{k} = {got!r}; map the FMU parameter that sets it to \"initial.{k}\" in [parameters]")
+
+    def _set_scalar(self, vr: int, value: float, where: str, exc_type) -> None:
+        arr_vr = (ctypes.c_uint * 1)(vr)
+        arr = (ctypes.c_double * 1)(value)
+        st = self._set_fn(self._component, arr_vr, 1, arr) if self.fmi_version == "2.0" \
+            else self._set_fn(self._component, arr_vr, 1, arr, 1)
+        if st > 1:
+            err, cause = self._call_error(self._fn_names[0], st, self._t, exc_type,
+                                          f" ({where}: {self._names.get(vr, vr)} = {value!r})")
+            raise err from cause
+
+    def command_zero(self) -> None:
+        """Zero torque (the FMU inputs' zero-torque values); a no-op when not running."""
+        if self._component is None or self._failed or not self._running:
+            return
+        a, b, c, d = self._ucoef
+        self._u_buf[0], self._u_buf[1] = b, d
+        try:
+            self._set_inputs("command_zero")
+        except PlantError as exc:  # the safe state is best effort at shutdown
+            log.warning("%s", exc)
+
+    def _shutdown(self) -> None:
+        self._release()
+
+    def _release(self) -> None:
+        s, self._slave = self._slave, None
+        self._set_fn = self._get_fn = self._step_fn = None
+        if s is not None:
+            try:
+                if self._component is not None:
+                    if self._running and not self._failed:
+                        try:
+                            s.terminate()
+                        except Exception as exc:  # still free the instance
+                            log.warning("FMU %s: terminate failed: %s", self.fmu_file.name, exc)
+                    s.freeInstance()  # frees the instance and unloads the library
+                else:
+                    s.freeLibrary()
+            finally:
+                self._component = None
+                self._running = False
+                _LOG_SINKS.pop(getattr(self, "_token", -1), None)
+        if self._unzipdir is not None:
+            shutil.rmtree(self._unzipdir, ignore_errors=True)
+            self._unzipdir = None
+
+    @property
+    def t_s(self) -> float:
+        """Simulation time of the last measurement."""
+        return self._t
+
+    def __repr__(self) -> str:
+        return f"FmuLink({getattr(self, 'fmu_file', '?')!s}, fmi {getattr(self, 'fmi_version', '?')})"
