@@ -71,7 +71,8 @@ def test_wheel_contents(wheel):
     names = zipfile.ZipFile(wheel).namelist()
     tops = {n.split("/")[0] for n in names if not n.startswith("wmr_hil-")}
     assert tops == {"wmr_hil"}, f"the wheel installs top-level {sorted(tops)}"
-    for want in ("wmr_hil/bridges/fmu/__init__.py", "wmr_hil/bridges/fmu/link.py", "wmr_hil/configs/robot.toml",
+    for want in ("wmr_hil/bridges/fmu/__init__.py", "wmr_hil/bridges/fmu/link.py",
+                 "wmr_hil/bridges/zenoh/__main__.py", "wmr_hil/configs/robot.toml",
                  "wmr_hil/configs/scenarios/case2.toml", "wmr_hil/configs/can/wmr.dbc",
                  "wmr_hil/configs/plants/wmr_plant_fmi2.toml",
                  "wmr_hil/configs/zenoh/session.json5", "wmr_hil/fmus/wmr_plant/wmr_plant.c",

@@ -109,22 +109,29 @@ def available_links() -> list[str]:
     return sorted(names)
 
 
-def link_class(name: str) -> type[Link]:
-    """Resolve a link name to its class (built-in first, then entry points)."""
-    target = BUILTIN_LINKS.get(name)
+def resolve_named(name: str, builtin: dict[str, str], group: str, what: str, kind: str) -> Any:
+    """Resolve ``name`` to an object: ``builtin`` ("module:attr", imported lazily) first,
+    then the ``group`` entry points. Errors name ``what`` (the config field) and ``kind``."""
+    target = builtin.get(name)
     if target is None:
-        for ep in entry_points(group=ENTRY_POINT_GROUP):
+        for ep in entry_points(group=group):
             if ep.name == name:
                 return ep.load()
+        known = sorted(set(builtin) | {ep.name for ep in entry_points(group=group)})
         raise LinkInitializationError(
-            f"plant: unknown link '{name}'; known links are: {', '.join(available_links())}"
+            f"{what}: unknown {kind} '{name}'; known {kind}s are: {', '.join(known)}"
         )
-    module, _, cls = target.partition(":")
+    module, _, attr = target.partition(":")
     try:
         mod = importlib.import_module(module)
     except ImportError as exc:  # an optional transport not installed
-        raise LinkInitializationError(f"plant '{name}': cannot import {module}: {exc}") from exc
-    return getattr(mod, cls)
+        raise LinkInitializationError(f"{what} '{name}': cannot import {module}: {exc}") from exc
+    return getattr(mod, attr)
+
+
+def link_class(name: str) -> type[Link]:
+    """Resolve a link name to its class (built-in first, then entry points)."""
+    return resolve_named(name, BUILTIN_LINKS, ENTRY_POINT_GROUP, "plant", "link")
 
 
 def make_link(name: str, **kwargs: Any) -> Link:

@@ -3,13 +3,34 @@
 The loop calls :meth:`TelemetryPublisher.tick` every tick (it decimates to one message
 every ``every_n_ticks`` ticks) and :meth:`TelemetryPublisher.close` with the result at the
 end; other code can call :meth:`publish` with plain floats and dicts. Messages are JSON on
-``wmr/<robot>/telemetry`` (docs/zenoh.md). zenoh is imported only when one is created.
+``wmr/<robot>/telemetry`` (docs/zenoh.md).
+
+The transport is found by name, like a link (:func:`wmr_hil.link.resolve_named`): the
+built-in ``zenoh`` publisher is imported only when one is created, and a third party adds
+another through the ``wmr_hil.telemetry`` entry-point group. A transport class takes
+``(session_config, robot_id, every_n_ticks, listen=, connect=)`` and offers ``publish``,
+``send``, ``close``, ``published``, ``endpoint`` and ``key``.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
 from typing import Any
+
+from .link import resolve_named
+
+#: Built-in telemetry transports: name -> "module:Class", imported lazily.
+BUILTIN_TELEMETRY: dict[str, str] = {
+    "zenoh": "wmr_hil.bridges.zenoh:ZenohTelemetryPublisher",
+}
+
+#: Third parties add telemetry transports through this entry-point group.
+ENTRY_POINT_GROUP = "wmr_hil.telemetry"
+
+
+def telemetry_class(name: str) -> type:
+    """Resolve a telemetry transport name to its publisher class."""
+    return resolve_named(name, BUILTIN_TELEMETRY, ENTRY_POINT_GROUP, "telemetry", "transport")
 
 
 class TelemetryPublisher:
@@ -18,18 +39,17 @@ class TelemetryPublisher:
     ``session_config``: a zenoh session file (default configs/zenoh/session.json5, loopback
     only; the publisher listens on a free ``tcp/127.0.0.1`` port, ``self.endpoint``, for
     watchers to connect to). ``listen``/``connect`` override the file's endpoints.
+    ``transport``: a name in :data:`BUILTIN_TELEMETRY` or the entry-point group.
     """
 
     def __init__(self, session_config: str | Path | None = None, robot_id: str = "wmr1",
                  every_n_ticks: int = 10, *, listen: list[str] | None = None,
-                 connect: list[str] | None = None):
-        from .bridges.zenoh import ZenohTelemetryPublisher
-
-        self._pub = ZenohTelemetryPublisher(session_config, robot_id, every_n_ticks,
-                                            listen=listen, connect=connect)
+                 connect: list[str] | None = None, transport: str = "zenoh"):
+        cls = telemetry_class(transport)
+        self._pub = cls(session_config, robot_id, every_n_ticks, listen=listen, connect=connect)
         self.every_n_ticks = every_n_ticks
         self.endpoint = self._pub.endpoint
-        self.key = self._pub.keys.telemetry
+        self.key = self._pub.key
 
     @property
     def published(self) -> int:

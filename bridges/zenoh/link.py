@@ -1,0 +1,406 @@
+"""zenoh bridge: the controller end of the seam (:class:`ZenohLink`, registry name ``zenoh``).
+
+Lockstep cycle (virtual time): the link publishes ``SYNC(seq, dt, tau_l, tau_r, faults)``
+on ``wmr/<robot>/sync``; the node's subscriber callback steps its plant by ``dt`` and
+publishes ``STATE(seq, measurement)`` on ``wmr/<robot>/state``; the link's callback wakes
+the waiting ``exchange``. Publish/subscribe with callbacks was measured faster than a
+query/reply (``session.get``) round trip here (see docs/zenoh.md), and the plant-side
+inputs ride inside the SYNC, so they are ordered before the step by construction.
+Wall: CMD out, the node runs on its own clock, the freshest STATE is taken from a ring.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import zenoh
+
+from wmr_hil.exceptions import (ConfigError, LinkInitializationError, LinkTimeoutError,
+                                PlantError)
+from wmr_hil.link import Link
+from wmr_hil.params import InitialState, RobotParams
+from wmr_hil.signals import Measurement
+
+from .node import ZenohPlantNode
+from .process import node_command, start_node, stop_process, wait_ready
+from .session import _endpoints, free_port, loopback_endpoint, open_session, session_config
+from .wire import (_CMD, _STATE, _STATE_HEAD, _SYNC, MODE_IDS, PROTOCOL_VERSION, T_CMD, T_ERROR,
+                   T_STATE, T_SYNC, Keys, MalformedPayload, decode, encode_cmd, encode_start,
+                   encode_stop, encode_sync)
+
+
+class ZenohLink(Link):
+    """The controller end over zenoh. ``node`` says who runs the plant node:
+
+    - ``process`` (default): this link spawns ``python -m bridges.zenoh node`` on a free
+      loopback port and waits until it answers; stops it (by PID) at shutdown;
+    - ``thread``: same, on a thread of this process (quick tests);
+    - ``external``: connect to a node already running (``session_config``/``endpoint``).
+    """
+
+    name = "zenoh"
+
+    def __init__(self, robot: RobotParams | None = None, initial: InitialState | None = None,
+                 dt_s: float = 1e-3, plant_config: Any = None, mode: str = "lockstep",
+                 node: str = "process", plant: str = "fmu",
+                 session_config: str | Path | None = None, robot_id: str = "wmr1",
+                 connect_timeout_s: float = 10.0, exchange_timeout_s: float = 1.0,
+                 endpoint: str | None = None, rk4_step_s: float = 1e-3, **_ignored: Any):
+        problems = []
+        if mode not in MODE_IDS:
+            problems.append(f"mode: must be 'lockstep' or 'wall', got {mode!r}")
+        if node not in ("process", "thread", "external"):
+            problems.append(f"node: must be 'process', 'thread' or 'external', got {node!r}")
+        if plant not in ("fmu", "reference"):
+            problems.append(f"plant: must be 'fmu' or 'reference', got {plant!r}")
+        for fname, val in (("dt_s", dt_s), ("connect_timeout_s", connect_timeout_s),
+                           ("exchange_timeout_s", exchange_timeout_s)):
+            if not (isinstance(val, (int, float)) and val > 0 and math.isfinite(val)):
+                problems.append(f"{fname}: must be a finite number > 0, got {val!r}")
+        if problems:
+            raise ConfigError(problems, source="zenoh link")
+        self.robot = robot or RobotParams()
+        self.initial = initial or InitialState()
+        self.dt_s = float(dt_s)
+        self.time_mode = mode
+        self.node_kind = node
+        self.plant_kind = plant
+        self.keys = Keys(robot_id)
+        self.connect_timeout_s = float(connect_timeout_s)
+        self.exchange_timeout_s = float(exchange_timeout_s)
+        self._session_config_path = session_config
+        # counters
+        self._seq = 0
+        self.tx_count = 0
+        self.rx_count = 0
+        self.rx_monotonic_ns = 0
+        self.lost = 0
+        self.malformed = 0
+        self.stale = 0
+        self.zero_commands = 0
+        self._last_rx_seq: int | None = None
+        self._last_cmd_sent = -1
+        self._pending: dict[str, float] = {}
+        self._expect = -1
+        self._reply: Any = None
+        self._ready = threading.Lock()
+        self._ready.acquire()
+        self._meas: Measurement | None = None
+        self.session: zenoh.Session | None = None
+        self._proc: subprocess.Popen | None = None
+        self._node: ZenohPlantNode | None = None
+        self._stderr = None
+        self.node_info: dict[str, Any] = {}
+        #: the node's counters read at shutdown (None if the node was gone)
+        self.final_node_stats: dict[str, int] | None = None
+        try:
+            self._connect(plant_config, endpoint, rk4_step_s)
+        except BaseException:
+            self._shutdown()
+            raise
+
+    # set-up ----------------------------------------------------------------------
+    def _connect(self, plant_config: Any, endpoint: str | None, rk4_step_s: float) -> None:
+        deadline = time.monotonic() + self.connect_timeout_s
+        path = self._session_config_path
+        if self.node_kind == "external":
+            connect = [endpoint] if endpoint else None
+            listen = [loopback_endpoint(free_port())] if path is None else None
+        else:
+            node_port = free_port()
+            node_ep = loopback_endpoint(node_port)
+            connect = [node_ep]
+            listen = [loopback_endpoint(free_port())]
+            if self.node_kind == "thread":
+                self._node = ZenohPlantNode(
+                    self.robot, self.initial, robot_id=self.keys.robot_id, plant=self.plant_kind,
+                    plant_config=plant_config, rk4_step_s=rk4_step_s,
+                    session_config_path=path, listen=[node_ep], connect=[])
+                self._node.start_thread()
+            else:
+                self._spawn(node_ep, plant_config, rk4_step_s, deadline)
+        remaining = max(0.05, deadline - time.monotonic())
+        cfg = session_config(path, listen=listen, connect=connect, connect_timeout_s=remaining)
+        self.connect_endpoints = _endpoints(cfg, "connect")
+        self.listen_endpoints = _endpoints(cfg, "listen")
+        s = self.session = open_session(cfg, "controller-end link")
+        k = self.keys
+        if self.time_mode == "lockstep":
+            self._sub_state = s.declare_subscriber(k.state, self._on_state)
+        else:
+            self._sub_state = s.declare_subscriber(k.state, zenoh.handlers.RingChannel(4096))
+        self._pub_sync = s.declare_publisher(k.sync, express=True,
+                                             congestion_control=zenoh.CongestionControl.BLOCK)
+        self._pub_cmd = s.declare_publisher(k.cmd, express=True,
+                                            congestion_control=zenoh.CongestionControl.BLOCK)
+        self._pong = threading.Lock()
+        self._pong.acquire()
+        self._sub_pong = s.declare_subscriber(k.pong, self._on_pong)
+        self._pub_ping = s.declare_publisher(k.ping, express=True)
+        self.node_info = self._wait_node(deadline)
+        self.plant_channels = frozenset(self.node_info.get("channels", ()))
+        for fname in ("mass_kg", "inertia_kgm2", "wheel_radius_m", "half_track_m"):
+            theirs = self.node_info.get("robot", {}).get(fname)
+            ours = getattr(self.robot, fname)
+            if theirs is not None and theirs != ours:
+                raise LinkInitializationError(
+                    f"zenoh: plant node '{self.keys.robot_id}' has robot.{fname} = {theirs}, "
+                    f"this controller expects {ours}")
+
+    def _spawn(self, node_ep: str, plant_config: Any, rk4_step_s: float, deadline: float) -> None:
+        cmd = node_command(node_ep, self.keys.robot_id, self.plant_kind, self.robot, self.initial,
+                           rk4_step_s, plant_config, self._session_config_path)
+        self._proc, self._stderr = start_node(cmd)
+        wait_ready(self._proc, self._stderr, deadline, self.connect_timeout_s)
+
+    def _wait_node(self, deadline: float) -> dict[str, Any]:
+        """Ping the node's info queryable until it answers and sees our publishers."""
+        info = None
+        while info is None:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                raise LinkInitializationError(
+                    f"zenoh: no plant node answered on '{self.keys.info}' via "
+                    f"{self.connect_endpoints} within {self.connect_timeout_s} s")
+            for reply in self.session.get(self.keys.info, timeout=min(left, 0.5)):
+                if reply.ok is not None:
+                    try:
+                        info = json.loads(reply.ok.payload.to_string())
+                    except ValueError:
+                        self.malformed += 1
+                        continue
+                    break
+        if info.get("version") != PROTOCOL_VERSION:
+            raise LinkInitializationError(f"zenoh: plant node speaks protocol version "
+                                          f"{info.get('version')!r}, expected {PROTOCOL_VERSION}")
+        # the node declared its subscribers before its queryable; wait until we see them
+        while not (self._pub_sync.matching_status.matching and self._pub_cmd.matching_status.matching
+                   and self._pub_ping.matching_status.matching):
+            if time.monotonic() > deadline:
+                raise LinkInitializationError(
+                    f"zenoh: plant node answered but does not subscribe to '{self.keys.sync}'")
+            time.sleep(0.001)
+        return info
+
+    def _on_pong(self, sample: zenoh.Sample) -> None:
+        try:
+            self._pong.release()
+        except RuntimeError:
+            pass
+
+    def ping(self, payload: bytes = bytes(35), timeout_s: float = 1.0) -> None:
+        """One raw round trip to the node (diagnostics and the benchmark's baseline)."""
+        self._pong.acquire(blocking=False)
+        self._pub_ping.put(payload)
+        if not self._pong.acquire(timeout=timeout_s):
+            raise LinkTimeoutError(f"zenoh: no pong on '{self.keys.pong}' within {timeout_s} s")
+
+    def node_stats(self, timeout_s: float = 2.0) -> dict[str, int]:
+        """The node's counters (malformed, lost commands, ...), by an info query."""
+        for reply in self.session.get(self.keys.info, timeout=timeout_s):
+            if reply.ok is not None:
+                return json.loads(reply.ok.payload.to_string())["stats"]
+        raise LinkTimeoutError(f"zenoh: no answer on '{self.keys.info}' within {timeout_s} s")
+
+    # the seam --------------------------------------------------------------------
+    def _on_state(self, sample: zenoh.Sample) -> None:
+        """Lockstep: a STATE (or ERROR) answering the SYNC we wait for."""
+        buf = sample.payload.to_bytes()
+        try:
+            typ, seq, body = decode(buf)
+        except MalformedPayload:
+            self.malformed += 1
+            return
+        if typ not in (T_STATE, T_ERROR):
+            self.malformed += 1
+            return
+        if seq != self._expect:
+            self.stale += 1
+            return
+        self._reply = body if typ == T_STATE else PlantError(f"plant node: {body}")
+        self._expect = -1
+        try:
+            self._ready.release()
+        except RuntimeError:
+            pass
+
+    def _await_reply(self, seq: int, what: str, timeout_s: float, t_s: float | None) -> Measurement:
+        ok = self._ready.acquire(timeout=min(0.05, timeout_s))
+        if not ok:
+            deadline = time.monotonic() + timeout_s - 0.05
+            while not ok:
+                gone = self._node_gone()
+                if gone or time.monotonic() > deadline:
+                    self._expect = -1
+                    raise LinkTimeoutError(
+                        f"zenoh: no STATE for {what} #{seq} from plant node '{self.keys.robot_id}' "
+                        f"within {timeout_s} s{gone}"
+                        + ("" if t_s is None else f" (at t = {t_s:.6f} s)"))
+                ok = self._ready.acquire(timeout=0.05)
+        r = self._reply
+        self._reply = None
+        self.rx_count += 1
+        self.rx_monotonic_ns = time.monotonic_ns()
+        if isinstance(r, Exception):
+            raise r
+        self._last_rx_seq = seq
+        return r
+
+    def _node_gone(self) -> str:
+        if self._proc is not None and self._proc.poll() is not None:
+            return f"; the node process (pid {self._proc.pid}) exited with code {self._proc.returncode}"
+        if not self._pub_sync.matching_status.matching:
+            return "; the plant node is no longer connected"
+        return ""
+
+    def start(self) -> Measurement:
+        self._seq = 0
+        self._last_rx_seq = None
+        if self.time_mode == "lockstep":
+            self._expect = 0
+            self._pub_sync.put(encode_start(0, "lockstep", self.dt_s))
+            self._meas = self._await_reply(0, "START", self.connect_timeout_s, None)
+            return self._meas
+        # wall: drop anything queued, start the node's clock, wait for its first STATE
+        while self._sub_state.try_recv() is not None:
+            pass
+        self._pub_sync.put(encode_start(0, "wall", self.dt_s))
+        deadline = time.monotonic() + self.connect_timeout_s
+        while self._meas is None or self._last_rx_seq is None:
+            self._drain()
+            if self._last_rx_seq is not None:
+                break
+            if time.monotonic() > deadline:
+                raise LinkTimeoutError(f"zenoh: wall-clock plant node '{self.keys.robot_id}' sent "
+                                       f"no STATE within {self.connect_timeout_s} s of START")
+            time.sleep(0.0005)
+        return self._meas
+
+    def exchange(self, tau_left_nm: float, tau_right_nm: float, dt_s: float) -> Measurement:
+        self._seq += 1
+        seq = self._seq
+        if self.time_mode == "lockstep":
+            self._ready.acquire(blocking=False)  # clear a reply that came after a timeout
+            self._expect = seq
+            if self._pending:
+                payload = encode_sync(seq, dt_s, tau_left_nm, tau_right_nm, list(self._pending.items()))
+                self._pending.clear()
+            else:
+                payload = _SYNC.pack(PROTOCOL_VERSION, T_SYNC, seq, dt_s, tau_left_nm, tau_right_nm, 0)
+            self._pub_sync.put(payload)
+            self.tx_count += 1
+            r = self._await_reply(seq, "SYNC", self.exchange_timeout_s,
+                                  self._meas.t_s if self._meas else None)
+            self._meas = r
+            return r
+        if self._pending:
+            self._pub_cmd.put(encode_cmd(seq, tau_left_nm, tau_right_nm, list(self._pending.items())))
+            self._pending.clear()
+        else:
+            self._pub_cmd.put(_CMD.pack(PROTOCOL_VERSION, T_CMD, seq, tau_left_nm, tau_right_nm))
+        self.tx_count += 1
+        self._last_cmd_sent = seq
+        self._drain()
+        return self._meas
+
+    def _drain(self) -> None:
+        """Wall: take every queued STATE, count gaps, keep the freshest."""
+        h = self._sub_state.try_recv
+        latest = None
+        last = self._last_rx_seq
+        while True:
+            smp = h()
+            if smp is None:
+                break
+            buf = smp.payload.to_bytes()
+            if len(buf) == 74 and buf[:2] == _STATE_HEAD:
+                seq = int.from_bytes(buf[2:10], "little")
+                m = None
+            else:
+                try:
+                    typ, seq, m = decode(buf)
+                except MalformedPayload:
+                    self.malformed += 1
+                    continue
+                if typ == T_ERROR:
+                    raise PlantError(f"plant node: {m}")
+                if typ != T_STATE:
+                    self.malformed += 1
+                    continue
+            if last is not None:
+                if seq <= last:
+                    self.stale += 1
+                    continue
+                if seq > last + 1:
+                    self.lost += seq - last - 1
+            last = seq
+            latest = buf if m is None else m
+            self.rx_count += 1
+        if latest is not None:
+            self._last_rx_seq = last
+            self._meas = (Measurement(*_STATE.unpack(latest)[3:])
+                          if isinstance(latest, bytes) else latest)
+            self.rx_monotonic_ns = time.monotonic_ns()
+
+    def set_plant_input(self, channel: str, value: float) -> None:
+        if channel not in self.plant_channels:
+            super().set_plant_input(channel, value)
+        # rides in the next SYNC (lockstep) or CMD (wall): ordered with the step it is for,
+        # one message per tick. wmr/<robot>/plant/faults is for other injectors.
+        self._pending[channel] = float(value)
+
+    def command_zero(self) -> None:
+        if self.session is None or self.session.is_closed():
+            return
+        self._seq += 1
+        self._pub_cmd.put(encode_cmd(self._seq, 0.0, 0.0))
+        self._last_cmd_sent = self._seq
+        self.zero_commands += 1
+
+    def stats(self) -> dict[str, Any]:
+        return {"mode": self.time_mode, "tx": self.tx_count, "rx": self.rx_count,
+                "lost": self.lost, "malformed": self.malformed, "stale": self.stale,
+                "last_rx_seq": self._last_rx_seq, "rx_monotonic_ns": self.rx_monotonic_ns,
+                "zero_commands": self.zero_commands}
+
+    def _shutdown(self) -> None:
+        s = self.session
+        if s is not None and not s.is_closed():
+            try:
+                # the node's counters at the end of the run (after our last command), then STOP
+                # (a query may overtake the last puts: ask until the node saw our last CMD)
+                deadline = time.monotonic() + 1.0
+                while self._pub_sync.matching_status.matching:
+                    st = self.node_stats(timeout_s=1.0)
+                    self.final_node_stats = st
+                    if (st.get("last_cmd_seq") or -1) >= self._last_cmd_sent or time.monotonic() > deadline:
+                        break
+            except Exception:
+                pass
+            try:
+                self._pub_sync.put(encode_stop(self._seq + 1))
+            except Exception:
+                pass
+        if self._node is not None:
+            self._node.stop()
+            self._node = None
+        if self._proc is not None:
+            stop_process(self._proc)
+        if s is not None:
+            try:
+                s.close()
+            except Exception:
+                pass
+        if self._stderr is not None:
+            self._stderr.close()
+            self._stderr = None
+
+    @property
+    def node_pid(self) -> int | None:
+        return self._proc.pid if self._proc is not None else None

@@ -1,0 +1,98 @@
+"""zenoh bridge: the plant node as its own process (spawn, wait for READY, stop by PID)."""
+
+from __future__ import annotations
+
+import json
+import os
+import select
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import asdict
+from pathlib import Path
+from typing import IO, Any
+
+from wmr_hil.exceptions import LinkInitializationError
+from wmr_hil.params import InitialState, RobotParams
+
+
+def node_command(node_ep: str, robot_id: str, plant: str, robot: RobotParams,
+                 initial: InitialState, rk4_step_s: float, plant_config: Any = None,
+                 session_config: str | Path | None = None) -> list[str]:
+    """The command line of a node that listens on ``node_ep`` and serves one link."""
+    if plant_config is not None and not isinstance(plant_config, (str, Path)):
+        raise LinkInitializationError(
+            f"zenoh: node='process' needs plant_config as a file path, got "
+            f"{type(plant_config).__name__}; use node='thread' to pass an object")
+    cmd = [sys.executable, "-m", "wmr_hil.bridges.zenoh", "node",
+           "--robot-id", robot_id, "--plant", plant,
+           "--listen", node_ep, "--no-connect",
+           "--robot-json", json.dumps(asdict(robot)),
+           "--initial-json", json.dumps(asdict(initial)),
+           "--rk4-step", repr(rk4_step_s), "--ready-stdout", "--exit-on-stop",
+           "--parent-pid", str(os.getpid())]
+    if session_config is not None:
+        cmd += ["--session-config", str(session_config)]
+    if plant_config is not None:
+        cmd += ["--plant-config", str(plant_config)]
+    return cmd
+
+
+def stderr_tail(stderr: IO[bytes] | None) -> str:
+    """``"; its stderr ends with: ..."`` for an error message, or ``""``."""
+    if stderr is None:
+        return ""
+    try:
+        stderr.seek(0)
+        tail = stderr.read()[-1500:].decode("utf-8", "replace").strip()
+    except (OSError, ValueError):
+        return ""
+    return f"; its stderr ends with:\n{tail}" if tail else ""
+
+
+def start_node(cmd: list[str]) -> tuple[subprocess.Popen, IO[bytes]]:
+    """Start the node; returns the process and the temporary file its stderr goes to."""
+    err = tempfile.TemporaryFile()
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=err, stdin=subprocess.DEVNULL)
+    return proc, err
+
+
+def wait_ready(proc: subprocess.Popen, err: IO[bytes] | None, deadline: float,
+               timeout_s: float) -> None:
+    """Wait (until ``deadline``, monotonic) for the node's READY line on its stdout."""
+    out = proc.stdout
+    line = b""
+    while not line.endswith(b"\n"):
+        left = deadline - time.monotonic()
+        if left <= 0:
+            raise LinkInitializationError(
+                f"zenoh: plant node (pid {proc.pid}) not ready within "
+                f"{timeout_s} s{stderr_tail(err)}")
+        r, _, _ = select.select([out], [], [], left)
+        if r:
+            ch = os.read(out.fileno(), 4096)
+            if not ch:
+                rc = proc.wait(timeout=5)
+                raise LinkInitializationError(
+                    f"zenoh: plant node exited with code {rc} before it was ready"
+                    f"{stderr_tail(err)}")
+            line += ch
+    if not line.startswith(b"READY"):
+        raise LinkInitializationError(f"zenoh: plant node said {line[:200]!r}, expected READY")
+    out.close()
+
+
+def stop_process(p: subprocess.Popen, grace_s: float = 2.0) -> None:
+    """Wait for the node to exit (it does on STOP); terminate, then kill, if it does not."""
+    try:
+        p.wait(timeout=grace_s)
+    except subprocess.TimeoutExpired:
+        p.terminate()
+        try:
+            p.wait(timeout=grace_s)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait(timeout=grace_s)
+    if p.stdout is not None and not p.stdout.closed:
+        p.stdout.close()
