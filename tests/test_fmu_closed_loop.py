@@ -95,3 +95,22 @@ def test_compare_on_fmu_from_the_cli(tmp_path):
     assert doc["plant"] == "fmu"
     c = doc["controllers"]
     assert c["ftc"]["rmse_position_after_fault_m"] <= 0.5 * c["pid"]["rmse_position_after_fault_m"]
+
+
+@pytest.mark.parametrize("plant_config", ["wmr_plant_fmi2", "wmr_plant_fmi3"])
+def test_realistic_robot_friction_and_lag_on_own_fmu_equals_reference(plant_config):
+    """configs/robot_realistic.toml (viscous + Coulomb friction, motor lag): the C plant
+    repeats the Python arithmetic in the same order, so the two agree to rounding."""
+    from conftest import CONFIGS
+    from wmr_hil.config import load_scenario
+    sc = load_scenario(SCENARIOS / "case2.toml", robot_path=CONFIGS / "robot_realistic.toml")
+    assert not sc.robot.frictionless
+    for controller in ("pid", "ftc"):
+        ref, ref_rows = _trace(sc, controller, "reference")
+        res, rows = _trace(sc, controller, "fmu", plant_config=plant_config)
+        assert res.completed and len(rows) == 40000
+        assert _max_diff(rows, ref_rows) <= TOL_OWN
+        # and friction changed the run: not the frictionless trajectory
+        assert ref.metrics["rmse_position_after_fault_m"] != pytest.approx(
+            run_scenario(load_scenario(SCENARIOS / "case2.toml"), controller, "reference")
+            .metrics["rmse_position_after_fault_m"], rel=1e-3)

@@ -66,3 +66,71 @@ def test_link_registry_and_channels():
         link.require_channels({"v_loss_frac"})
     link.shutdown()
     link.shutdown()  # idempotent
+
+
+# -- friction and motor lag (configs/robot_realistic.toml) ----------------------------------
+
+FRICTION = RobotParams(wheel_viscous_friction_nms=0.01, wheel_coulomb_friction_nm=0.2,
+                       coulomb_smoothing_radps=0.05, motor_time_constant_s=0.005)
+
+
+def test_paper_robot_is_frictionless_and_runs_the_original_arithmetic(monkeypatch):
+    from wmr_hil.config import load_robot
+    from conftest import CONFIGS
+    robot = load_robot(CONFIGS / "robot.toml")
+    assert robot.frictionless
+    p = ReferencePlant(robot, InitialState(v_mps=1.0, omega_radps=0.3))
+    # the general path is never taken on the paper's robot
+    monkeypatch.setattr(ReferencePlant, "_step_friction", lambda *a: pytest.fail("friction path"))
+    p.step(1.0, 0.5, 1e-3)
+    assert not load_robot(CONFIGS / "robot_realistic.toml").frictionless
+
+
+def test_friction_balances_a_constant_torque_at_its_terminal_speed():
+    b, tc, ws = 0.1, 0.2, 0.05  # v's time constant r^2 m / (2 b) = 0.75 s
+    robot = RobotParams(wheel_viscous_friction_nms=b, wheel_coulomb_friction_nm=tc,
+                        coulomb_smoothing_radps=ws)
+    p = ReferencePlant(robot, InitialState())
+    tau = 0.5
+    for _ in range(20000):  # 20 s, many time constants
+        p.step(tau, tau, 1e-3)
+    w_wheel = p.v / robot.wheel_radius_m
+    friction = b * w_wheel + tc * w_wheel / math.sqrt(w_wheel ** 2 + ws ** 2)
+    assert friction == pytest.approx(tau, rel=1e-6)
+    assert w_wheel == pytest.approx((tau - tc) / b, rel=1e-3)  # smooth sign ~ 1 here
+    assert p.w == 0.0
+
+
+def test_coulomb_sign_is_zero_at_rest_and_the_robot_stays_there():
+    p = ReferencePlant(FRICTION, InitialState())
+    for _ in range(100):
+        p.step(0.0, 0.0, 1e-3)
+    assert (p.x, p.y, p.th, p.v, p.w) == (0.0, 0.0, 0.0, 0.0, 0.0)
+    # a small push decays to rest through the smooth sign, without chattering
+    p = ReferencePlant(FRICTION, InitialState(v_mps=0.05))
+    vs = []
+    for _ in range(2000):
+        p.step(0.0, 0.0, 1e-3)
+        vs.append(p.v)
+    assert all(a >= b >= 0.0 for a, b in zip(vs, vs[1:]))
+    assert vs[-1] < 1e-4
+
+
+def test_motor_torque_follows_its_command_with_a_first_order_lag():
+    T = 0.005
+    robot = RobotParams(motor_time_constant_s=T)
+    p = ReferencePlant(robot, InitialState())
+    p.step(2.0, 2.0, T)  # one time constant (5 RK4 sub-steps)
+    assert p.tau_ml == pytest.approx(2.0 * (1 - math.exp(-1.0)), rel=1e-5)
+    # v = int tau_m dt * 2/(r m): 2 * (T - T (1 - e^-1)) for a step of 2 N m
+    expect_v = 2 * 2.0 * (T - T * (1 - math.exp(-1.0))) / (0.1 * 15.0)
+    assert p.v == pytest.approx(expect_v, rel=1e-4)  # RK4, 5 sub-steps per T
+    no_lag = ReferencePlant(RobotParams(), InitialState())
+    no_lag.step(2.0, 2.0, T)
+    assert p.v < no_lag.v
+
+
+def test_coulomb_smoothing_must_be_positive():
+    with pytest.raises(ValueError, match="coulomb_smoothing_radps"):
+        ReferencePlant(RobotParams(wheel_coulomb_friction_nm=0.2, coulomb_smoothing_radps=0.0),
+                       InitialState())

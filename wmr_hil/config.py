@@ -35,6 +35,11 @@ class RobotModel(BaseModel):
     wheel_radius_m: Pos = 0.1
     half_track_m: Pos = 0.5
     tau_max_nm: Pos = 20.0
+    #: friction and motor lag (not in the paper: 0 = Table 1; see configs/robot_realistic.toml)
+    wheel_viscous_friction_nms: NonNeg = 0.0
+    wheel_coulomb_friction_nm: NonNeg = 0.0
+    coulomb_smoothing_radps: Pos = 0.05
+    motor_time_constant_s: NonNeg = 0.0
 
     def params(self) -> RobotParams:
         return RobotParams(**self.model_dump())

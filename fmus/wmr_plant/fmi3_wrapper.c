@@ -9,7 +9,7 @@
 #include "fmi3Functions.h"
 #include "wmr_plant.h"
 
-#define WMR_TOKEN "{4f1c2a9e-7b3d-4e21-9a6c-0d5e8f7a1b21}"
+#define WMR_TOKEN "{7756b8db-690b-4a88-83a7-207052ab1e67}"
 
 typedef enum { ST_INSTANTIATED, ST_INIT, ST_STEP, ST_TERMINATED, ST_ERROR } State;
 

@@ -1,5 +1,5 @@
 <?xml version="1.0" encoding="UTF-8"?>
-<fmiModelDescription fmiVersion="2.0" modelName="wmr_plant" guid="{4f1c2a9e-7b3d-4e21-9a6c-0d5e8f7a1b21}"
+<fmiModelDescription fmiVersion="2.0" modelName="wmr_plant" guid="{7756b8db-690b-4a88-83a7-207052ab1e67}"
   description="Differential-drive wheeled mobile robot plant (Table 1, eq. 9-11), classical RK4"
   generationTool="wmr-hil fmubuild" variableNamingConvention="flat" numberOfEventIndicators="0">
   <CoSimulation modelIdentifier="wmr_plant" canHandleVariableCommunicationStepSize="true"
@@ -19,6 +19,7 @@
     <Unit name="rad/s"><BaseUnit rad="1" s="-1"/></Unit>
     <Unit name="s"><BaseUnit s="1"/></Unit>
     <Unit name="N.m"><BaseUnit kg="1" m="2" s="-2"/></Unit>
+    <Unit name="N.m.s/rad"><BaseUnit kg="1" m="2" s="-1" rad="-1"/></Unit>
     <Unit name="1"/>
   </UnitDefinitions>
   <LogCategories>
@@ -52,6 +53,10 @@
     <ScalarVariable name="omega_real_radps" valueReference="23" causality="output" variability="continuous" initial="calculated" description="real yaw rate (1 - omega_loss_frac) omega"><Real unit="rad/s"/></ScalarVariable>
     <ScalarVariable name="wheel_left_radps" valueReference="24" causality="output" variability="continuous" initial="calculated" description="left wheel speed (v + R omega)/r"><Real unit="rad/s"/></ScalarVariable>
     <ScalarVariable name="wheel_right_radps" valueReference="25" causality="output" variability="continuous" initial="calculated" description="right wheel speed (v - R omega)/r"><Real unit="rad/s"/></ScalarVariable>
+    <ScalarVariable name="wheel_viscous_friction_nms" valueReference="26" causality="parameter" variability="fixed" initial="exact" description="viscous friction per wheel: b w_i (not in the paper; 0 = Table 1)"><Real unit="N.m.s/rad" start="0.0"/></ScalarVariable>
+    <ScalarVariable name="wheel_coulomb_friction_nm" valueReference="27" causality="parameter" variability="fixed" initial="exact" description="Coulomb friction per wheel: tau_c w_i / sqrt(w_i^2 + w_s^2) (not in the paper; 0 = Table 1)"><Real unit="N.m" start="0.0"/></ScalarVariable>
+    <ScalarVariable name="coulomb_smoothing_radps" valueReference="28" causality="parameter" variability="fixed" initial="exact" description="w_s of the smooth Coulomb sign (wheel speed); must be &gt; 0"><Real unit="rad/s" start="0.05"/></ScalarVariable>
+    <ScalarVariable name="motor_time_constant_s" valueReference="29" causality="parameter" variability="fixed" initial="exact" description="first-order lag of each motor torque behind its command (0 = none)"><Real unit="s" start="0.0"/></ScalarVariable>
   </ModelVariables>
   <ModelStructure>
     <Outputs>

@@ -1,5 +1,5 @@
 <?xml version="1.0" encoding="UTF-8"?>
-<fmiModelDescription fmiVersion="3.0" modelName="wmr_plant" instantiationToken="{4f1c2a9e-7b3d-4e21-9a6c-0d5e8f7a1b21}"
+<fmiModelDescription fmiVersion="3.0" modelName="wmr_plant" instantiationToken="{7756b8db-690b-4a88-83a7-207052ab1e67}"
   description="Differential-drive wheeled mobile robot plant (Table 1, eq. 9-11), classical RK4"
   generationTool="wmr-hil fmubuild" variableNamingConvention="flat">
   <CoSimulation modelIdentifier="wmr_plant" canHandleVariableCommunicationStepSize="true"
@@ -14,6 +14,7 @@
     <Unit name="rad/s"><BaseUnit rad="1" s="-1"/></Unit>
     <Unit name="s"><BaseUnit s="1"/></Unit>
     <Unit name="N.m"><BaseUnit kg="1" m="2" s="-2"/></Unit>
+    <Unit name="N.m.s/rad"><BaseUnit kg="1" m="2" s="-1" rad="-1"/></Unit>
     <Unit name="1"/>
   </UnitDefinitions>
   <LogCategories>
@@ -47,6 +48,10 @@
     <Float64 name="omega_real_radps" valueReference="23" causality="output" variability="continuous" initial="calculated" unit="rad/s" description="real yaw rate (1 - omega_loss_frac) omega"/>
     <Float64 name="wheel_left_radps" valueReference="24" causality="output" variability="continuous" initial="calculated" unit="rad/s" description="left wheel speed (v + R omega)/r"/>
     <Float64 name="wheel_right_radps" valueReference="25" causality="output" variability="continuous" initial="calculated" unit="rad/s" description="right wheel speed (v - R omega)/r"/>
+    <Float64 name="wheel_viscous_friction_nms" valueReference="26" causality="parameter" variability="fixed" unit="N.m.s/rad" start="0.0" description="viscous friction per wheel: b w_i (not in the paper; 0 = Table 1)"/>
+    <Float64 name="wheel_coulomb_friction_nm" valueReference="27" causality="parameter" variability="fixed" unit="N.m" start="0.0" description="Coulomb friction per wheel: tau_c w_i / sqrt(w_i^2 + w_s^2) (not in the paper; 0 = Table 1)"/>
+    <Float64 name="coulomb_smoothing_radps" valueReference="28" causality="parameter" variability="fixed" unit="rad/s" start="0.05" description="w_s of the smooth Coulomb sign (wheel speed); must be &gt; 0"/>
+    <Float64 name="motor_time_constant_s" valueReference="29" causality="parameter" variability="fixed" unit="s" start="0.0" description="first-order lag of each motor torque behind its command (0 = none)"/>
   </ModelVariables>
   <ModelStructure>
     <Output valueReference="17" dependencies=""/>

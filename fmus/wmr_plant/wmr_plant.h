@@ -7,6 +7,10 @@
  *
  * Wheel convention (the paper's): "left" torque yaws the robot positive,
  *   omega_dot = R (tau_left - tau_right) / (r (I0 + dI)).
+ *
+ * Friction and motor lag (not in the paper; all zero by default, which runs the
+ * original arithmetic bit for bit): per wheel b w + tau_c w / sqrt(w^2 + w_s^2), and a
+ * first-order lag of each motor's torque behind its command (time constant T_m).
  */
 #ifndef WMR_PLANT_H
 #define WMR_PLANT_H
@@ -44,7 +48,12 @@ enum {
     VR_OMEGA_REAL_RADPS = 23,
     VR_WHEEL_LEFT_RADPS = 24,
     VR_WHEEL_RIGHT_RADPS = 25,
-    WMR_N_VARS = 26
+    /* parameters added with friction (appended: earlier value references unchanged) */
+    VR_VISCOUS_NMS = 26,
+    VR_COULOMB_NM = 27,
+    VR_COULOMB_SMOOTHING_RADPS = 28,
+    VR_MOTOR_TIME_CONSTANT_S = 29,
+    WMR_N_VARS = 30
 };
 
 #define WMR_FIRST_PARAM VR_MASS_KG
@@ -52,6 +61,9 @@ enum {
 #define WMR_FIRST_INPUT VR_TAU_LEFT_NM
 #define WMR_LAST_INPUT VR_OMEGA_LOSS_FRAC
 #define WMR_FIRST_OUTPUT VR_X_M
+#define WMR_LAST_OUTPUT VR_WHEEL_RIGHT_RADPS
+#define WMR_FIRST_PARAM2 VR_VISCOUS_NMS
+#define WMR_LAST_PARAM2 VR_MOTOR_TIME_CONSTANT_S
 
 /* Upper bound on RK4 sub-steps per communication step (guards a tiny rk4_step_s). */
 #define WMR_MAX_SUBSTEPS 10000000L
@@ -59,8 +71,9 @@ enum {
 typedef struct {
     /* every variable by value reference; outputs are derived from the state */
     double val[WMR_N_VARS];
-    /* state [x, y, theta, v, omega] */
+    /* state [x, y, theta, v, omega] (+ the motor torques when T_m > 0) */
     double x, y, th, v, w;
+    double tau_ml, tau_mr;
     double time;
 } WmrPlant;
 
