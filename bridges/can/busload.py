@@ -7,6 +7,7 @@ from typing import Any
 from .protocol import Protocol
 from .settings import CYCLE_RX, CYCLE_TX, PLANT_FAULT_FRAMES
 
+
 def frame_bits_worst_case(dlc: int) -> int:
     """Worst-case bits on the wire of one classic CAN data frame with an 11-bit id.
 
@@ -21,38 +22,57 @@ def frame_bits_worst_case(dlc: int) -> int:
     return 47 + 8 * dlc + (34 + 8 * dlc - 1) // 4
 
 
-def schedule_load(protocol: Protocol, rate_hz: float, bitrate_bps: int,
-                  heartbeat_hz: float = 10.0, warn: float = 0.70, refuse: float = 1.00) -> dict[str, Any]:
-    """The load the control schedule puts on the bus, worst-case stuffing.
+def profile_load(schedule: dict[str, Any], rate_hz: float, bitrate_bps: int,
+                 warn: float = 0.70, refuse: float = 1.00) -> dict[str, Any]:
+    """The load a profile's schedule (:meth:`DriveProfile.schedule`) puts on the bus.
 
-    Per tick: TorqueCmd, SYNC and the four feedback frames; the drive heartbeat at
-    ``heartbeat_hz``. Plant-fault frames are sent only when a value changes (a simulated
-    node only): ``load_with_plant_faults`` is the worst case of both every tick. The
-    verdict (``status``: ok / warn / refuse) is on the nominal ``load``.
+    ``per_tick`` frames every tick, ``periodic`` frames at their own rate (heartbeats),
+    ``on_change`` frames (plant faults: a simulated plant only) in ``load_with_plant_faults``
+    as the worst case of every tick. The verdict (``status``: ok / warn / refuse) is on the
+    nominal ``load``.
     """
-    per_tick = [(n, protocol.length(n), frame_bits_worst_case(protocol.length(n)))
-                for n in (*CYCLE_TX, *CYCLE_RX)]
-    pf = [(n, protocol.length(n), frame_bits_worst_case(protocol.length(n))) for n in PLANT_FAULT_FRAMES]
-    hb_bits = frame_bits_worst_case(protocol.length("HeartbeatDrive"))
+    per_tick = [(n, d, frame_bits_worst_case(d)) for n, d in schedule.get("per_tick", ())]
+    periodic = [(n, d, hz, frame_bits_worst_case(d)) for n, d, hz in schedule.get("periodic", ())]
+    pf = [(n, d, frame_bits_worst_case(d)) for n, d in schedule.get("on_change", ())]
     bits_tick = sum(b for _, _, b in per_tick)
-    bits_s = bits_tick * rate_hz + hb_bits * heartbeat_hz
+    bits_s = bits_tick * rate_hz + sum(b * hz for _, _, hz, b in periodic)
     pf_bits_s = sum(b for _, _, b in pf) * rate_hz
     load = bits_s / bitrate_bps
     status = "refuse" if load > refuse else "warn" if load > warn else "ok"
-    return {
+    out = {
         "rate_hz": rate_hz, "bitrate_bps": bitrate_bps,
         "frames_per_tick": [{"name": n, "dlc": d, "bits_worst_case": b} for n, d, b in per_tick],
         "bits_per_tick": bits_tick,
-        "heartbeat": {"name": "HeartbeatDrive", "hz": heartbeat_hz, "bits_worst_case": hb_bits},
+        "periodic": [{"name": n, "dlc": d, "hz": hz, "bits_worst_case": b} for n, d, hz, b in periodic],
         "bits_per_s": bits_s, "load": load, "load_percent": 100.0 * load,
         "plant_fault_frames": [{"name": n, "dlc": d, "bits_worst_case": b} for n, d, b in pf],
         "load_with_plant_faults": (bits_s + pf_bits_s) / bitrate_bps,
         "warn_above": warn, "refuse_above": refuse, "status": status,
     }
+    if periodic:  # the wmr layout's name for its one periodic frame
+        n, d, hz, b = periodic[0]
+        out["heartbeat"] = {"name": n, "hz": hz, "bits_worst_case": b}
+    return out
+
+
+def wmr_schedule(protocol: Protocol, heartbeat_hz: float = 10.0) -> dict[str, Any]:
+    """The ``wmr`` profile's frames: TorqueCmd, SYNC and four feedback frames per tick, the
+    drive heartbeat at ``heartbeat_hz``, the plant-fault frames on change."""
+    return {"per_tick": [(n, protocol.length(n)) for n in (*CYCLE_TX, *CYCLE_RX)],
+            "periodic": [("HeartbeatDrive", protocol.length("HeartbeatDrive"), heartbeat_hz)],
+            "on_change": [(n, protocol.length(n)) for n in PLANT_FAULT_FRAMES]}
+
+
+def schedule_load(protocol: Protocol, rate_hz: float, bitrate_bps: int,
+                  heartbeat_hz: float = 10.0, warn: float = 0.70, refuse: float = 1.00) -> dict[str, Any]:
+    """The load the ``wmr`` schedule puts on the bus, worst-case stuffing (see
+    :func:`profile_load`)."""
+    return profile_load(wmr_schedule(protocol, heartbeat_hz), rate_hz, bitrate_bps, warn, refuse)
 
 
 def _load_text(d: dict[str, Any]) -> str:
-    return (f"{d['bits_per_tick']} bit/tick x {d['rate_hz']:g} Hz + heartbeat = "
+    per = " + periodic" if d.get("periodic") else ""
+    return (f"{d['bits_per_tick']} bit/tick x {d['rate_hz']:g} Hz{per} = "
             f"{d['bits_per_s']:.0f} bit/s on {d['bitrate_bps']} bit/s: {d['load_percent']:.1f} % "
             f"(worst-case stuffing; {100 * d['load_with_plant_faults']:.1f} % with plant-fault "
             f"frames every tick)")

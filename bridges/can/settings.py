@@ -69,6 +69,9 @@ class CanSettings:
     heartbeat_hz: float = 10.0
     counts_per_rev: int = 4096
     max_wall_step_s: float = 0.05
+    profile: str = "wmr"
+    #: the profile's own validated sections (see ``bridges.can.profiles``)
+    profile_config: Any = None
 
 
 #: can.toml section.key -> CanSettings field
@@ -76,7 +79,7 @@ _TOML_KEYS = {
     ("bus", "interface"): "interface", ("bus", "channel"): "channel",
     ("bus", "bitrate"): "bitrate", ("bus", "dbc"): "dbc",
     ("nodes", "drive"): "drive_node_id", ("nodes", "localisation"): "localisation_node_id",
-    **{("link", k): k for k in ("mode", "node", "plant", "response_timeout_s", "start_timeout_s",
+    **{("link", k): k for k in ("profile", "mode", "node", "plant", "response_timeout_s", "start_timeout_s",
                                 "stale_after_s", "state_check_every", "load_warn", "load_refuse",
                                 "latency_samples")},
     **{("node", k): k for k in ("heartbeat_hz", "counts_per_rev", "max_wall_step_s")},
@@ -96,7 +99,14 @@ def load_settings(path: str | Path | None = None, **overrides: Any) -> CanSettin
         raw = tomllib.loads(src.read_text(encoding="utf-8"))
     except (OSError, tomllib.TOMLDecodeError) as exc:
         raise ConfigError(f"cannot read CAN settings: {exc}", source=str(src)) from exc
+    from .profiles import PROFILES, profile_class  # (they import this module)
+    prof = overrides.get("profile") or (raw.get("link") or {}).get("profile", "wmr")
+    pcls = profile_class(prof) if isinstance(prof, str) and prof in PROFILES else None
+    psections: dict[str, Any] = {}
     for section, table in raw.items():
+        if pcls is not None and section in pcls.SECTIONS:
+            psections[section] = table
+            continue
         if not isinstance(table, dict):
             problems.append(f"{section}: expected a table, got {table!r}")
             continue
@@ -157,6 +167,12 @@ def load_settings(path: str | Path | None = None, **overrides: Any) -> CanSettin
     need("load_warn", s.load_warn <= s.load_refuse, f"must be <= link.load_refuse ({s.load_refuse})")
     if not Path(s.dbc).is_file():
         problems.append(f"bus.dbc: no such file {s.dbc!r}")
+    if pcls is None:
+        problems.append(f"link.profile: must be one of {', '.join(PROFILES)}, got {prof!r}")
+    else:
+        pconf, pprob = pcls.load_config(psections, src.parent)
+        problems.extend(pprob)
+        s = replace(s, profile_config=pconf)
     if problems:
         raise ConfigError(problems, source=str(src))
     return s

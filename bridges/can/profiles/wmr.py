@@ -1,0 +1,292 @@
+"""Profile ``wmr``: the project's own DBC (``configs/can/wmr.dbc``) spoken to the simulated
+two-wheel drive node :class:`bridges.can.node.CanDriveNode` (see ``docs/can.md``).
+
+One cycle: ``[PlantFaultMass] [PlantFaultLoss] TorqueCmd SYNC(c)``, answered by
+``WheelFbLeft(c) WheelFbRight(c) PoseXY PoseTheta(c)``. The node's heartbeat carries its NMT
+state, fault flags and the plant channels it serves; NodeCommand start/stop begin and end a
+run (the node makes a fresh plant for every start).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from typing import Any, Callable
+
+import can
+
+from wmr_hil.exceptions import LinkInitializationError, LinkTimeoutError
+from wmr_hil.signals import PLANT_CHANNELS, Measurement
+
+from ..busload import wmr_schedule
+from ..plants import channels_of
+from ..protocol import Protocol
+from ..settings import (
+    CMD_START,
+    CMD_STOP,
+    CYCLE_RX,
+    FAULT_PLANT,
+    MODE_CODE,
+    NMT_OPERATIONAL,
+    NMT_STOPPED,
+    PLANT_FAULT_FRAMES,
+)
+from .base import DriveProfile
+
+log = logging.getLogger(__name__)
+
+_K_FBL, _K_FBR, _K_PXY, _K_PTH, _K_HB = range(5)
+
+
+class WmrProfile(DriveProfile):
+    """The ``wmr`` protocol (controller end)."""
+
+    name = "wmr"
+
+    def __init__(self, link: Any, config: Any = None):
+        super().__init__(link, config)
+        s = link.settings
+        self.proto = p = Protocol(s.dbc, s.drive_node_id, s.localisation_node_id)
+        self.drive_state: dict[str, int] | None = None
+        self.encoder_counts: tuple[int, int] = (0, 0)
+        self._id = dict(p.frame_id)
+        self._m = p.msg
+        self._sync_payload = [p.msg["SYNC"].encode({"sync_counter": c}) for c in range(256)]
+        kinds = {"WheelFbLeft": _K_FBL, "WheelFbRight": _K_FBR, "PoseXY": _K_PXY,
+                 "PoseTheta": _K_PTH, "HeartbeatDrive": _K_HB}
+        self._rx_spec = {p.frame_id[n]: (k, p.msg[n], p.msg[n].length, p.bounds[n])
+                         for n, k in kinds.items()}
+        self._name_of = p.name_of
+        self._cycle = 0
+        self._expect: int | None = None
+        self._slots: list[Any] = [None, None, None, None]
+        self._last_c: list[int | None] = [None, None, None, None]
+        self._tx_wall = [0.0] * 256
+        self._pf_values = {c: 0.0 for c in PLANT_CHANNELS}
+        self._pf_dirty: set[str] = set()
+        self._config_seq = 0
+        self._acked = False
+        self._started = False
+        self._torque_msg = p.msg["TorqueCmd"]
+        self._torque_id = p.frame_id["TorqueCmd"]
+        self._sync_id = p.frame_id["SYNC"]
+        self._lockstep = s.mode == "lockstep"
+
+    # -- set-up ----------------------------------------------------------------------------
+    def make_sim(self, plant_factory: Callable[[], Any], bus: can.BusABC | None = None) -> Any:
+        from ..node import CanDriveNode
+        s = self.link.settings
+        return CanDriveNode(plant_factory, interface=s.interface, channel=s.channel,
+                            bitrate=s.bitrate, drive_node_id=s.drive_node_id,
+                            localisation_node_id=s.localisation_node_id,
+                            heartbeat_hz=s.heartbeat_hz, counts_per_rev=s.counts_per_rev,
+                            max_wall_step_s=s.max_wall_step_s, dbc=s.dbc, bus=bus)
+
+    def sim_command(self) -> list[str]:
+        from ..cli import node_cli_args
+        lk = self.link
+        return ["node", *node_cli_args(lk.settings, lk.robot, lk.initial, lk.plant_config,
+                                       lk.rk4_step_s)]
+
+    def attach(self) -> None:
+        """The node's first heartbeat tells which plant channels it serves."""
+        lk = self.link
+        s = lk.settings
+        deadline = time.monotonic() + s.start_timeout_s
+        while self.drive_state is None:
+            lk._check_process()
+            rem = deadline - time.monotonic()
+            if rem <= 0:
+                raise LinkInitializationError(
+                    f"can: no heartbeat from drive node {s.drive_node_id} (frame id "
+                    f"0x{self._id['HeartbeatDrive']:X}) on {s.interface} "
+                    f"'{s.channel}' within {s.start_timeout_s} s")
+            lk._recv_one(min(rem, 0.1))
+        lk._error = None  # a fault of an earlier run of an external node does not count
+        self.plant_channels = channels_of(self.drive_state["plant_channels"])
+
+    def start(self) -> Measurement:
+        """Start the node's plant at its initial state (NodeCommand start); first measurement."""
+        lk = self.link
+        s = lk.settings
+        self._config_seq = (self._config_seq + 1) & 0xFF or 1
+        self._started, self._acked = True, False
+        self._cycle = 0
+        self._slots = [None, None, None, None]
+        self._last_c = [None, None, None, None]
+        self._expect = 0
+        self._send_named("NodeCommand", {"command": CMD_START, "drive_mode": MODE_CODE[s.mode],
+                                         "config_seq": self._config_seq, "dt_ns": lk.dt_ns},
+                         strict=True)
+        deadline = time.monotonic() + s.start_timeout_s
+        got = False
+        while not (got and self._acked):
+            if lk._error is not None:
+                lk._raise_error()
+            rem = deadline - time.monotonic()
+            if rem <= 0:
+                raise LinkTimeoutError(
+                    f"can: drive node {s.drive_node_id} did not start within {s.start_timeout_s} s "
+                    f"(acknowledged: {self._acked}, initial feedback: {got})")
+            got = lk._recv_one(min(rem, 0.1)) or got
+        if s.mode == "wall":
+            self._expect = None
+        return lk._latest
+
+    # -- the cycle -------------------------------------------------------------------------
+    def send_cycle(self, tau_left_nm: float, tau_right_nm: float) -> None:
+        lk = self.link
+        if self._pf_dirty:
+            for frame, chans in PLANT_FAULT_FRAMES.items():
+                if self._pf_dirty.intersection(chans):
+                    self._send_named(frame, {c: self._pf_values[c] for c in chans})
+            self._pf_dirty.clear()
+        if not (math.isfinite(tau_left_nm) and math.isfinite(tau_right_nm)):
+            lk.counts["nonfinite_commands"] += 1  # brake rather than send NaN to a drive
+            tau_left_nm = tau_right_nm = 0.0
+        c = self._cycle = (self._cycle + 1) & 0xFF
+        if self._lockstep:
+            self._expect = c  # lockstep: the next complete measurement answers this cycle
+        self._tx_wall[c] = time.time()
+        send = lk._send
+        send(can.Message(arbitration_id=self._torque_id, is_extended_id=False,
+                         data=self._torque_msg.encode({"tau_left_nm": tau_left_nm,
+                                                       "tau_right_nm": tau_right_nm}, strict=False),
+                         is_rx=False))
+        send(can.Message(arbitration_id=self._sync_id, is_extended_id=False,
+                         data=self._sync_payload[c], is_rx=False))
+
+    def on_frame(self, f: can.Message) -> bool:
+        counts = self.link.counts
+        spec = None if (f.is_extended_id or f.is_remote_frame) else self._rx_spec.get(f.arbitration_id)
+        if spec is None:
+            if not f.is_extended_id and f.arbitration_id in self._name_of and not f.is_remote_frame:
+                counts["unexpected"] += 1  # one of ours in the other direction (another controller?)
+            else:
+                counts["unknown_id"] += 1
+            return False
+        kind, msg, length, bounds = spec
+        data = f.data
+        if len(data) != length:
+            counts["bad_length"] += 1
+            return False
+        try:
+            d = msg.decode(data, decode_choices=False)
+        except Exception:
+            counts["bad_payload"] += 1
+            return False
+        for s, lo, hi in bounds:
+            if not lo <= d[s] <= hi:  # also NaN
+                counts["bad_payload"] += 1
+                return False
+        slots = self._slots
+        if kind == _K_PXY:
+            slots[_K_PXY] = (d["x_m"], d["y_m"])
+            return False
+        if kind == _K_HB:
+            self._on_heartbeat(d)
+            return False
+        if kind == _K_FBL:
+            c = d["counter_left"]
+            val = (c, d["wheel_left_radps"], d["encoder_left_counts"])
+        elif kind == _K_FBR:
+            c = d["counter_right"]
+            val = (c, d["wheel_right_radps"], d["encoder_right_counts"])
+        else:
+            c = d["pose_counter"]
+            val = (c, d["theta_rad"])
+        exp = self._expect
+        if exp is not None:
+            if c != exp:
+                counts["stale"] += 1  # an answer to another cycle
+                return False
+        last = self._last_c[kind]
+        if last is not None:
+            step = (c - last) & 0xFF
+            if step == 0:
+                counts["duplicate"] += 1
+                return False
+            if step >= 128:
+                counts["stale"] += 1  # older than what we have
+                return False
+            if step > 1:
+                self.link.frames_lost += step - 1
+        self._last_c[kind] = c
+        slots[kind] = val
+        fl, fr, pxy, pth = slots
+        if fl is None or fr is None or pth is None or not (fl[0] == fr[0] == pth[0]):
+            return False
+        if pxy is None:
+            counts["incomplete"] += 1  # PoseXY of this cycle lost: the set cannot be trusted
+            self.link.frames_lost += 1
+            slots[0] = slots[1] = slots[3] = None
+            return False
+        self.encoder_counts = (fl[2], fr[2])
+        self._slots = [None, None, None, None]
+        self.link._complete(pxy[0], pxy[1], pth[1], fl[1], fr[1], f.timestamp,
+                            self._tx_wall[c], exp is not None)
+        return True
+
+    def timeout_message(self, timeout_s: float, t_s: float) -> str:
+        got = [n for n, sl in zip(CYCLE_RX, self._slots) if sl is not None]
+        return (f"can: no feedback for SYNC {self._expect} from drive node "
+                f"{self.link.settings.drive_node_id} within link.response_timeout_s = {timeout_s} s "
+                f"(at t = {t_s:.6f} s; had {', '.join(got) or 'no frame'} of {', '.join(CYCLE_RX)})")
+
+    def _on_heartbeat(self, d: dict[str, Any]) -> None:
+        self.drive_state = d
+        lk = self.link
+        if d["config_seq"] == self._config_seq:
+            if self._started and d["nmt_state"] == NMT_OPERATIONAL:
+                self._acked = True
+            if self._acked and d["fault_flags"] & FAULT_PLANT:
+                lk._fail(f"can: drive node {lk.settings.drive_node_id} reports a plant error "
+                         f"(heartbeat fault_flags 0x{d['fault_flags']:02X}); stopping the run")
+            elif self._started and d["nmt_state"] == NMT_STOPPED and not lk._is_shutdown:
+                lk._fail(f"can: drive node {lk.settings.drive_node_id} stopped "
+                         f"(heartbeat nmt_state {d['nmt_state']}); stopping the run")
+
+    def set_plant_input(self, channel: str, value: float) -> None:
+        v = float(value)
+        if self._pf_values.get(channel) != v:
+            self._pf_values[channel] = v
+            self._pf_dirty.add(channel)
+
+    # -- send helpers, stop ----------------------------------------------------------------
+    def _send_named(self, name: str, data: dict[str, Any], strict: bool = False) -> None:
+        self.link._send(can.Message(arbitration_id=self._id[name], is_extended_id=False,
+                                    data=self._m[name].encode(data, strict=strict), is_rx=False))
+
+    def command_zero(self) -> None:
+        """Zero torque on the bus now (the node latches it at once)."""
+        self.link._send_quiet(can.Message(
+            arbitration_id=self._torque_id, is_extended_id=False, is_rx=False,
+            data=self._torque_msg.encode({"tau_left_nm": 0.0, "tau_right_nm": 0.0})))
+
+    def stop(self) -> None:
+        if self._started:
+            self._config_seq = (self._config_seq + 1) & 0xFF or 1
+            self.link._send_quiet(can.Message(
+                arbitration_id=self._id["NodeCommand"], is_extended_id=False, is_rx=False,
+                data=self._m["NodeCommand"].encode({"command": CMD_STOP, "drive_mode": 0,
+                                                    "config_seq": self._config_seq,
+                                                    "dt_ns": self.link.dt_ns})))
+        self._started = False
+
+    # -- reporting -------------------------------------------------------------------------
+    def schedule(self) -> dict[str, Any]:
+        return wmr_schedule(self.proto, self.link.settings.heartbeat_hz)
+
+    def describe(self) -> list[dict[str, Any]]:
+        d = self.drive_state or {}
+        return [{"drive": f"wmr node {self.link.settings.drive_node_id}",
+                 "nmt_state": d.get("nmt_state"), "mode": d.get("drive_mode"),
+                 "fault_flags": d.get("fault_flags"),
+                 "plant_channels": sorted(self.plant_channels)}]
+
+    def stats(self) -> dict[str, Any]:
+        return {}
+
+
+__all__ = ["WmrProfile"]
