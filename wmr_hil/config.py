@@ -8,24 +8,42 @@ was expected (``ConfigError.problems``), e.g.
 from __future__ import annotations
 
 import math
-import tomllib
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, Literal, Union
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import AfterValidator, BaseModel, ConfigDict, Discriminator, Field, Tag, ValidationError
 
 from .controllers import ControllerSpec
 from .exceptions import ConfigError
+from .inputs import read_toml
 from .params import InitialState, RobotParams
 from .faults import FaultSpec, check_spec
 from .resources import configs_dir
 from .trajectories import Trajectory, make_trajectory
 
 
-_STRICT = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
+#: Every config model uses this: unknown keys refused, NaN and inf refused, and strict
+#: types, so a TOML boolean is not a number (``true`` is not 1 kg), a string is not a
+#: number ("5" is not 5), and a number is not a boolean. An integer is a valid float.
+STRICT = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True, strict=True)
+_STRICT = STRICT
 
+#: the strict number types of every config model (finite by STRICT)
+Num = float
 Pos = Annotated[float, Field(gt=0)]
 NonNeg = Annotated[float, Field(ge=0)]
+
+
+def _nonzero(v: float) -> float:
+    if v == 0:
+        raise ValueError("must not be 0")
+    return v
+
+
+#: a rate that sets a direction: any finite value but zero
+NonZero = Annotated[float, AfterValidator(_nonzero)]
+#: longest run a scenario (or --duration) may ask for [s]: 1e6 s is 11.6 days, 1e9 ticks at 1 kHz
+MAX_DURATION_S = 1e6
 
 
 class RobotModel(BaseModel):
@@ -78,13 +96,52 @@ class ControllersFile(BaseModel):
     controllers: dict[str, ControllerModel]
 
 
-class TrajectoryModel(BaseModel):
-    model_config = ConfigDict(extra="allow", allow_inf_nan=False, frozen=True)
-    kind: Literal["circle", "figure_eight", "line"] = "circle"
+class _TrajectoryBase(BaseModel):
+    model_config = _STRICT
 
     def build(self) -> Trajectory:
-        extra = dict(self.model_extra or {})
-        return make_trajectory(self.kind, **extra)
+        params = self.model_dump()
+        return make_trajectory(params.pop("kind"), **params)
+
+
+class CircleModel(_TrajectoryBase):
+    """Eq. (28): a circle of ``radius_m`` at ``rate_radps`` (its sign the direction)."""
+    kind: Literal["circle"] = "circle"
+    radius_m: Pos = 5.0
+    rate_radps: NonZero = 0.3
+    phase_rad: Num = 0.0
+    center_x_m: Num = 0.0
+    center_y_m: Num = 0.0
+
+
+class FigureEightModel(_TrajectoryBase):
+    kind: Literal["figure_eight"]
+    size_m: Pos = 4.0
+    rate_radps: NonZero = 0.2
+
+
+class LineModel(_TrajectoryBase):
+    kind: Literal["line"]
+    x0_m: Num = 0.0
+    y0_m: Num = 0.0
+    heading_rad: Num = 0.0
+    speed_mps: Pos = 1.0
+
+
+TRAJECTORY_KINDS = ("circle", "figure_eight", "line")
+
+
+def _trajectory_kind(v: Any) -> str | None:
+    kind = v.get("kind", "circle") if isinstance(v, dict) else getattr(v, "kind", None)
+    return kind if kind in TRAJECTORY_KINDS else None
+
+
+#: ``[trajectory]``: one model per kind, each with its own typed keys (default: circle)
+TrajectoryModel = Annotated[
+    Union[Annotated[CircleModel, Tag("circle")], Annotated[FigureEightModel, Tag("figure_eight")],
+          Annotated[LineModel, Tag("line")]],
+    Discriminator(_trajectory_kind, custom_error_type="trajectory_kind",
+                  custom_error_message=f"must be one of {', '.join(TRAJECTORY_KINDS)}")]
 
 
 class InitialModel(BaseModel):
@@ -162,12 +219,12 @@ class ScenarioModel(BaseModel):
     model_config = _STRICT
     name: str
     description: str = ""
-    duration_s: Pos
+    duration_s: Annotated[float, Field(gt=0, le=MAX_DURATION_S)]
     control_rate_hz: Annotated[float, Field(ge=50, le=5000)] = 1000.0
     rk4_step_s: Pos = 0.001
     robot: str | None = None
     controllers: str | None = None
-    trajectory: TrajectoryModel = TrajectoryModel()
+    trajectory: TrajectoryModel = CircleModel()
     initial: InitialModel = InitialModel()
     evaluation: EvaluationModel = EvaluationModel()
     #: base of the faults' seeds (fault i gets seed * 1000 + i unless it sets its own)
@@ -191,9 +248,17 @@ def _fmt_loc(loc: tuple[Any, ...]) -> str:
 def _problems(err: ValidationError) -> list[str]:
     probs = []
     for e in err.errors():
-        loc = _fmt_loc(tuple(p for p in e["loc"] if not (isinstance(p, str) and p.startswith("function-"))))
+        parts = tuple(p for p in e["loc"] if not (isinstance(p, str) and p.startswith("function-")))
+        if len(parts) >= 2 and parts[0] == "trajectory" and parts[1] in TRAJECTORY_KINDS:
+            parts = parts[:1] + parts[2:]  # the union's tag: the kind is not a key
+        loc = _fmt_loc(parts)
         msg = e["msg"]
         typ = e["type"]
+        if typ == "trajectory_kind":
+            kind = e["input"].get("kind") if isinstance(e["input"], dict) else e["input"]
+            probs.append(f"{loc}.kind: {msg}, got {kind!r}")
+            continue
+        msg = msg.replace("Value error, ", "")
         if typ == "extra_forbidden":
             probs.append(f"{loc}: unknown key (value {e['input']!r})")
             continue
@@ -205,19 +270,9 @@ def _problems(err: ValidationError) -> list[str]:
     return probs
 
 
-def _read_toml(path: Path) -> dict[str, Any]:
-    try:
-        with open(path, "rb") as f:
-            return tomllib.load(f)
-    except FileNotFoundError:
-        raise ConfigError(f"file not found: {path}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"not valid TOML: {exc}", source=str(path)) from None
-
-
 def load_robot(path: str | Path) -> RobotParams:
     p = Path(path)
-    raw = _read_toml(p)
+    raw = read_toml(p, "robot")
     try:
         return RobotModel.model_validate(raw).params()
     except ValidationError as exc:
@@ -226,7 +281,7 @@ def load_robot(path: str | Path) -> RobotParams:
 
 def load_controllers(path: str | Path, model: RobotParams) -> dict[str, ControllerSpec]:
     p = Path(path)
-    raw = _read_toml(p)
+    raw = read_toml(p, "controllers")
     try:
         cf = ControllersFile.model_validate(raw)
     except ValidationError as exc:
@@ -324,7 +379,7 @@ def load_scenario(path: str | Path, robot_path: str | Path | None = None,
     ``controllers.toml`` in the scenario's parent folder, the packaged ``configs/``.
     """
     p = Path(path)
-    raw = _read_toml(p)
+    raw = read_toml(p, "scenario")
     problems: list[str] = []
     model = None
     try:
