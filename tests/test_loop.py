@@ -102,7 +102,8 @@ def test_watchdog_trips_on_stale_measurements(case2, tmp_path):
     assert res.ticks == 70
     assert link.commands[-1] == (0.0, 0.0)
     meta, cols = load_recording(tmp_path / "wd.csv")
-    assert len(cols["t_s"]) == res.ticks and "watchdog" in meta["result"]["stop_reason"]
+    assert len(cols["t_s"]) == res.ticks + 1 and "watchdog" in meta["result"]["stop_reason"]
+    assert cols["tau_left_nm"][-1] == cols["tau_right_nm"][-1] == 0.0  # the safe stop, last
 
 
 def test_link_error_stops_safely(case2, tmp_path):
@@ -113,7 +114,8 @@ def test_link_error_stops_safely(case2, tmp_path):
         _run(case2, link, clock, rec=rec)
     assert link.commands[-1] == (0.0, 0.0)
     meta, cols = load_recording(tmp_path / "le.csv")
-    assert len(cols["t_s"]) == 120 and not meta["result"]["completed"]
+    assert len(cols["t_s"]) == 121 and not meta["result"]["completed"]
+    assert cols["tau_left_applied_nm"][-1] == cols["tau_right_applied_nm"][-1] == 0.0
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
@@ -135,7 +137,8 @@ def test_signal_mid_run_is_a_safe_stop(case2, tmp_path, sig, clock_kind):
     assert res.ticks == 151  # the tick in flight completes, the next one stops
     assert link.commands[-1] == (0.0, 0.0)  # zero torque is the last thing on the link
     meta, cols = load_recording(tmp_path / "sig.csv")
-    assert len(cols["t_s"]) == 151
+    assert len(cols["t_s"]) == 152  # 151 ticks, then zero torque
+    assert cols["tau_left_nm"][-1] == cols["tau_right_nm"][-1] == 0.0
     assert signal.Signals(sig).name in meta["result"]["stop_reason"]
 
 

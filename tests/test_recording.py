@@ -56,9 +56,13 @@ def test_stopped_run_keeps_its_recording_and_zeroes_torque(case2, tmp_path):
     assert not res.completed and res.ticks == 1234 and res.stop_reason == "test stop"
     assert link.commands[-1] == (0.0, 0.0) and link.shutdowns == 1
     meta, cols = load_recording(tmp_path / "r.csv")
-    assert len(cols["t_s"]) == 1234
-    assert cols["t_s"][-1] == pytest.approx(1233 * case2.dt_s)
-    assert meta["result"]["stop_reason"] == "test stop" and meta["rows"] == 1234
+    assert len(cols["t_s"]) == 1235  # 1234 ticks, then the safe stop
+    assert cols["t_s"][-2] == pytest.approx(1233 * case2.dt_s)
+    assert cols["t_s"][-1] == pytest.approx(1234 * case2.dt_s)  # the last measurement's time
+    for c in ("tau_left_nm", "tau_right_nm", "tau_left_applied_nm", "tau_right_applied_nm"):
+        assert cols[c][-1] == 0.0 and cols[c][-2] != 0.0
+    assert meta["result"]["stop_reason"] == "test stop" and meta["rows"] == 1235
+    assert meta["status"] == "stopped" and "test stop" in meta["last_row"]
     assert list(cols) == list(COLUMNS)
 
 
@@ -82,7 +86,8 @@ def test_non_finite_measurement_stops_cleanly(case2, tmp_path):
     assert ei.value.t_s == pytest.approx(0.5)
     assert link.commands[-1] == (0.0, 0.0)
     _, cols = load_recording(tmp_path / "r.csv")
-    assert len(cols["t_s"]) == 500
+    assert len(cols["t_s"]) == 501  # 500 ticks, then the safe stop with zero torque
+    assert cols["tau_left_nm"][-1] == cols["tau_right_nm"][-1] == 0.0
     assert "non-finite" in json.loads((tmp_path / "r.meta.json").read_text())["result"]["stop_reason"]
 
 
@@ -92,7 +97,9 @@ def test_run_record_and_plot_cli(tmp_path):
     assert code == 0, err
     csv = tmp_path / "case2_ftc_reference.csv"
     meta, cols = load_recording(csv)
-    assert len(cols["t_s"]) == 10000
+    assert len(cols["t_s"]) == 10001  # 10000 ticks, then the end: zero torque at t = 10 s
+    assert cols["t_s"][-1] == pytest.approx(10.0) and cols["tau_left_nm"][-1] == 0.0
+    assert meta["status"] == "completed"
     assert meta["controller"]["name"] == "ftc" and meta["scenario"]["name"] == "case2"
     assert max(abs(cols["dv_true_mps"])) > 0.1  # the injected fault is recorded beside its estimate
     code, out, err = run_cli("plot", str(csv), "--out", str(tmp_path / "fig"))

@@ -21,9 +21,7 @@ end) raises, the partial :class:`RunResult` attached as ``exc.result``.
 from __future__ import annotations
 
 import math
-import signal
 import sys
-import threading
 from array import array
 from dataclasses import dataclass, field
 from typing import Any, Callable
@@ -33,9 +31,10 @@ from .controllers import Controller
 from .exceptions import LinkTimeoutError, PlantError, RunStopped
 from .link import Link
 from .metrics import MetricsAccumulator
-from .recording import Recorder
+from .recording import COLUMNS, Recorder
 from .faults import FaultLayer, FaultSpec
 from .schedule import Schedule
+from .stopping import StopSignals
 
 _FINITE = math.isfinite
 _PI = math.pi
@@ -103,28 +102,6 @@ def format_timing(tm: dict[str, Any]) -> str:
             f"longest stall {tm['longest_stall_ms']:.2f} ms")
 
 
-class _StopFlag:
-    """SIGINT/SIGTERM -> a flag the loop checks each tick (handlers restored after)."""
-
-    def __init__(self, enabled: bool):
-        self.reason: str | None = None
-        self._old: dict[int, Any] = {}
-        self.enabled = enabled and threading.current_thread() is threading.main_thread()
-
-    def __enter__(self):
-        if self.enabled:
-            for sig in (signal.SIGINT, signal.SIGTERM):
-                self._old[sig] = signal.signal(sig, self._handler)
-        return self
-
-    def _handler(self, signum, frame):
-        self.reason = f"stopped by {signal.Signals(signum).name}"
-
-    def __exit__(self, *exc):
-        for sig, old in self._old.items():
-            signal.signal(sig, old)
-
-
 def as_fault_layer(link: Link, faults: Any, dt_s: float, robot: Any = None) -> FaultLayer:
     """Wrap ``link`` in a fault layer; ``faults`` is a FaultLayer, a list of FaultSpec, or
     a plant-channel :class:`~wmr_hil.schedule.Schedule` (each entry a plant fault)."""
@@ -141,10 +118,14 @@ def run_loop(link: Link, controller: Controller, faults: Any, dt_s: float,
              duration_s: float, metrics: MetricsAccumulator, recorder: Recorder | None = None,
              *, clock: Any = None, watchdog_timeout_s: float = 0.1,
              on_tick: Callable[[int, float], None] | None = None, telemetry: Any = None,
-             handle_signals: bool = False, isolator: Any = None) -> RunResult:
+             handle_signals: bool = False, isolator: Any = None,
+             stop: StopSignals | None = None) -> RunResult:
     """Run ``duration_s`` at period ``dt_s`` on ``clock`` (default: virtual).
 
-    ``faults``: what the fault layer applies (see :func:`as_fault_layer`)."""
+    ``faults``: what the fault layer applies (see :func:`as_fault_layer`). ``stop``: the
+    command's :class:`~wmr_hil.stopping.StopSignals` (else ``handle_signals`` installs one
+    for this run). Whatever ends the run, zero torque is commanded and, with a recorder,
+    written as the recording's last row (at the time of the last measurement)."""
     if not (dt_s > 0 and _FINITE(dt_s)):
         raise ValueError(f"dt_s: must be a finite period > 0, got {dt_s!r}")
     if clock is None:
@@ -173,7 +154,9 @@ def run_loop(link: Link, controller: Controller, faults: Any, dt_s: float,
     switch = sys.getswitchinterval()
     if wall:  # a spinning loop must still hand the interpreter to bus threads promptly
         sys.setswitchinterval(min(switch, 5e-5))
-    with _StopFlag(handle_signals) as stop:
+    m = None
+    row = None
+    with (stop if stop is not None else StopSignals(handle_signals)) as stop:
         try:
             m = layer.start()
             t_start = clock.now_ns()
@@ -226,7 +209,7 @@ def run_loop(link: Link, controller: Controller, faults: Any, dt_s: float,
                     telemetry.tick(ticks, t, m, controller, ex, ey, eth)
                 ta, tb = layer.command(tl, tr)
                 if recorder is not None:
-                    recorder.write((
+                    recorder.write(row := (
                         t, ref.x_m, ref.y_m, ref.theta_rad, ref.v_mps, ref.omega_radps,
                         m.x_m, m.y_m, m.theta_rad, m.v_mps, m.omega_radps,
                         m.wheel_left_radps, m.wheel_right_radps,
@@ -268,7 +251,11 @@ def run_loop(link: Link, controller: Controller, faults: Any, dt_s: float,
             timing = (timing_stats(lateness, compute, ticks, missed, longest_stall, period)
                       if wall else None)
             try:
-                layer.shutdown()
+                try:
+                    _safe_stop(layer, recorder, row, m, ticks * dt_s if not wall else
+                               (clock.now_ns() - t_start) * 1e-9 if ticks else 0.0, stop_reason)
+                finally:
+                    layer.shutdown()
             finally:
                 if isinstance(clock, WallClock):
                     clock.restore()
@@ -293,6 +280,30 @@ def run_loop(link: Link, controller: Controller, faults: Any, dt_s: float,
             pass
         raise error
     return result
+
+
+def _safe_stop(layer: FaultLayer, recorder: Recorder | None, row: tuple | None,
+               m: Any, t_s: float, reason: str | None) -> None:
+    """Command zero torque (past the fault layer's actuator faults: the safe state is not
+    faulted) and record it as the last row: the tick's time, the latest measurement, zero
+    torque commanded and applied; the controller's columns as at the last tick."""
+    try:
+        layer.command_zero()
+    except Exception as exc:  # noqa: BLE001 - the link's shutdown tries again
+        reason = f"{reason or 'end'}; zero torque not confirmed: {type(exc).__name__}: {exc}"
+    if recorder is None or m is None:
+        return
+    mt = layer.true_measurement or m
+    if row is None:  # stopped before the first tick: the start state, nothing commanded
+        row = (0.0,) * len(COLUMNS)
+    try:
+        recorder.write((t_s, *row[1:6], m.x_m, m.y_m, m.theta_rad, m.v_mps, m.omega_radps,
+                        m.wheel_left_radps, m.wheel_right_radps, *row[13:17], 0.0, 0.0, 0.0, 0.0,
+                        *row[21:28], mt.x_m, mt.y_m, mt.theta_rad, mt.v_mps, mt.omega_radps,
+                        *row[33:]))
+        recorder.mark_final(reason or "end")
+    except Exception as exc:  # noqa: BLE001 - a full disk must not keep the link up
+        recorder.failure = f"last row not written: {type(exc).__name__}: {exc}"
 
 
 def run_lockstep(link: Link, controller: Controller, schedule: Any, dt_s: float,

@@ -1,17 +1,31 @@
 """Recording a run as it goes: a CSV time series plus the scenario and config beside it.
 
-``DIR/<name>.csv`` has one row per tick (columns in :data:`COLUMNS`, units in the names);
-``DIR/<name>.meta.json`` holds the scenario, the controller and robot settings, the link,
-and, once the run ends, its metrics and how it ended. Rows are flushed to disk every
-``flush_every`` ticks and at close, so a run that is stopped keeps what it had.
+``DIR/<name>.csv`` has one row per tick (columns in :data:`COLUMNS`, units in the names)
+and, last, the safe stop: zero torque commanded, at the time of the last measurement.
+``DIR/<name>.meta.json`` is written when the recording opens, with the whole config
+(``status: running``), so a killed run still describes itself; at the end it is completed
+with the result, how the run ended and the row count.
+
+Durability: rows are flushed to the operating system (one ``write``; a SIGKILL of the
+process then loses nothing of them) when :data:`MAX_LOSS_S` of rows are buffered, judged
+three ways: in rows of the control period (at 1 kHz, every 10 rows), in the rows' own
+time stamps (the wall clock's on a wall-clock run), and in wall time per row measured at
+each flush (a lockstep run slower than real time flushes more often). The check on each
+row is a counter and a float comparison.
 """
 
 from __future__ import annotations
 
 import json
 import math
+import time
 from pathlib import Path
 from typing import Any
+
+from .inputs import path_inside, safe_name
+
+#: at most this much of a run's rows is lost to a SIGKILL [s] (simulated and wall time)
+MAX_LOSS_S = 0.010
 
 COLUMNS: tuple[str, ...] = (
     "t_s",
@@ -43,22 +57,49 @@ def _jsonable(obj: Any) -> Any:
     return obj
 
 
+def recording_name(scenario: str, controller: str, plant: str) -> str:
+    """``<scenario>_<controller>_<plant>``, each part made safe for a file name."""
+    return "_".join(safe_name(n, w) for n, w in ((scenario, "scenario name"),
+                                                 (controller, "controller name"),
+                                                 (plant, "plant name")))
+
+
 class Recorder:
+    """CSV rows plus the meta JSON, in ``directory`` (created), named ``name`` (made safe).
+
+    ``flush_every``: most rows buffered (default: :data:`MAX_LOSS_S` of rows at ``dt_s``,
+    10 at 1 kHz); ``max_loss_s``: the time bound (row time stamps and wall time)."""
+
     def __init__(self, directory: str | Path, name: str, meta: dict[str, Any],
-                 flush_every: int = 100):
+                 flush_every: int | None = None, *, dt_s: float | None = None,
+                 max_loss_s: float = MAX_LOSS_S):
         self.dir = Path(directory)
         self.dir.mkdir(parents=True, exist_ok=True)
-        self.name = name
-        self.csv_path = self.dir / f"{name}.csv"
-        self.meta_path = self.dir / f"{name}.meta.json"
+        self.name = safe_name(name, "recording name")
+        self.csv_path = path_inside(self.dir, f"{self.name}.csv", "recording")
+        self.meta_path = path_inside(self.dir, f"{self.name}.meta.json", "recording")
         self.meta = dict(meta)
         self.meta["columns"] = list(COLUMNS)
+        self.meta["status"] = "running"
+        self.meta["durability"] = {"max_loss_s": max_loss_s}
         self._write_meta()
         self._f = open(self.csv_path, "w", encoding="utf-8", newline="")
         self._f.write(",".join(COLUMNS) + "\n")
+        self._f.flush()
         self._buf: list[str] = []
-        self._every = flush_every
+        bound = 1_000_000 if dt_s is None or not dt_s > 0 else max(1, int(max_loss_s / dt_s + 1e-9))
+        if dt_s is None and flush_every is None:
+            bound = 10
+        self._max_every = max(1, min(bound, flush_every if flush_every is not None else bound))
+        self._every = self._max_every
+        self._span = max_loss_s
+        self._loss_ns = max_loss_s * 1e9
+        self._flush_at = -math.inf  # the first row goes to disk at once
+        self._flushed_ns = time.monotonic_ns()
         self.rows = 0
+        self.flushes = 0
+        self.final: str | None = None
+        self.failure: str | None = None
         self.closed = False
 
     def _write_meta(self) -> None:
@@ -67,32 +108,63 @@ class Recorder:
         tmp.replace(self.meta_path)
 
     def write(self, row: tuple[float, ...]) -> None:
-        self._buf.append(",".join(map(repr, row)))
+        buf = self._buf
+        buf.append(",".join(map(repr, row)))
         self.rows += 1
-        if len(self._buf) >= self._every:
+        if len(buf) >= self._every or row[0] >= self._flush_at:
+            self._flush_at = row[0] + self._span
             self.flush()
 
     def flush(self) -> None:
-        if self._buf:
-            self._f.write("\n".join(self._buf) + "\n")
-            self._buf.clear()
+        buf = self._buf
+        n = len(buf)
+        if n:
+            self._f.write("\n".join(buf) + "\n")
+            buf.clear()
         self._f.flush()
+        self.flushes += 1
+        now = time.monotonic_ns()
+        if n:  # wall time per row of this batch sets the next batch's size
+            per_row = (now - self._flushed_ns) / n
+            self._every = max(1, min(self._max_every, int(self._loss_ns // per_row) if per_row > 0
+                                     else self._max_every))
+        self._flushed_ns = now
+
+    def mark_final(self, reason: str) -> None:
+        """The row just written is the safe stop (zero torque); ``reason`` says why it ended."""
+        self.final = reason
+        self.flush()
 
     def close(self, result: dict[str, Any] | None = None) -> None:
         if self.closed:
             return
         self.closed = True
-        self.flush()
-        self._f.close()
-        if result is not None:
-            self.meta["result"] = result
-        self.meta["rows"] = self.rows
-        self._write_meta()
+        try:
+            self.flush()
+        finally:
+            self._f.close()
+            if result is not None:
+                self.meta["result"] = result
+                self.meta["status"] = "completed" if result.get("completed") else "stopped"
+            else:
+                self.meta["status"] = "closed"
+            self.meta["rows"] = self.rows
+            if self.final is not None:
+                self.meta["last_row"] = f"safe stop, zero torque commanded ({self.final})"
+            if self.failure is not None:
+                self.meta["failure"] = self.failure
+            self._write_meta()
 
 
 def load_recording(path: str | Path) -> tuple[dict[str, Any], dict[str, "Any"]]:
-    """Read a recording (the .csv or the .meta.json, or the stem) -> (meta, columns as arrays)."""
+    """Read a recording (the .csv or the .meta.json, or the stem) -> (meta, columns as arrays).
+
+    A missing, unreadable or malformed file is a :class:`~wmr_hil.exceptions.ConfigError`
+    naming it (a partial last line, as a SIGKILL can leave, is dropped)."""
     import numpy as np
+
+    from .exceptions import ConfigError
+    from .inputs import read_text
 
     p = Path(path)
     stem = p.name
@@ -102,13 +174,35 @@ def load_recording(path: str | Path) -> tuple[dict[str, Any], dict[str, "Any"]]:
     base = p.parent / stem
     csv_path = base.with_name(stem + ".csv")
     meta_path = base.with_name(stem + ".meta.json")
-    if not csv_path.exists():
-        raise FileNotFoundError(f"recording: no such file {csv_path}")
-    meta = json.loads(meta_path.read_text(encoding="utf-8")) if meta_path.exists() else {}
-    with open(csv_path, encoding="utf-8") as f:
-        header = f.readline().strip().split(",")
-        data = np.loadtxt(f, delimiter=",", dtype=float, ndmin=2)
-    if data.size == 0:
-        data = np.zeros((0, len(header)))
+    if not csv_path.exists() and not p.exists():
+        raise ConfigError(f"recording: file not found: '{csv_path}'")
+    text = read_text(csv_path, "recording", max_bytes=None)
+    meta: dict[str, Any] = {}
+    if meta_path.exists():
+        try:
+            meta = json.loads(read_text(meta_path, "recording meta"))
+        except ValueError as exc:
+            raise ConfigError(f"recording meta: '{meta_path}' is not valid JSON: {exc}") from None
+        if not isinstance(meta, dict):
+            raise ConfigError(f"recording meta: '{meta_path}' must hold a JSON object, got "
+                              f"{type(meta).__name__}")
+    lines = text.split("\n")
+    header = lines[0].strip().split(",")
+    if not header or any(not h for h in header) or len(set(header)) != len(header) \
+            or "t_s" not in header:
+        raise ConfigError(f"recording: '{csv_path}' has no valid header (expected the columns "
+                          f"{', '.join(COLUMNS[:3])}, ...; got {lines[0][:80]!r})")
+    body = lines[1:]
+    if body and not text.endswith("\n"):
+        body = body[:-1]  # a partial last line (a killed run)
+    rows = [ln.split(",") for ln in body if ln.strip()]
+    for i, r in enumerate(rows):
+        if len(r) != len(header):
+            raise ConfigError(f"recording: '{csv_path}': row {i + 1} has {len(r)} values, the "
+                              f"header {len(header)}")
+    try:
+        data = np.array(rows, dtype=float) if rows else np.zeros((0, len(header)))
+    except ValueError as exc:
+        raise ConfigError(f"recording: '{csv_path}': a row is not numbers: {exc}") from None
     cols = {name: data[:, i] for i, name in enumerate(header)}
     return meta, cols

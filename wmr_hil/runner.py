@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import datetime as _dt
 from pathlib import Path
 from typing import Any
@@ -14,7 +15,8 @@ from .link import make_link
 from .clock import WallClock
 from .loop import RunResult, run_loop
 from .metrics import MetricsAccumulator
-from .recording import Recorder
+from .recording import Recorder, recording_name
+from .stopping import StopSignals
 
 
 def build_metrics(sc: Scenario) -> MetricsAccumulator:
@@ -28,7 +30,28 @@ def run_scenario(sc: Scenario, controller: str = "ftc", plant: str = "reference"
                  duration_s: float | None = None, realtime: bool = False,
                  clock: Any = None, **loop_options: Any) -> RunResult:
     """Run one controller on one plant link: virtual time, or the wall clock with
-    ``realtime`` (a :class:`~wmr_hil.clock.WallClock` unless ``clock`` is given)."""
+    ``realtime`` (a :class:`~wmr_hil.clock.WallClock` unless ``clock`` is given).
+
+    ``stop`` (in ``loop_options``): the command's StopSignals; a signal while the link is
+    being set up raises RunStopped at once, during the run it stops the loop safely."""
+    stop: StopSignals | None = loop_options.get("stop")
+    built = None
+    try:
+        with stop.interruptible() if stop is not None else contextlib.nullcontext():
+            built = _set_up(sc, controller, plant, plant_options, record_dir, duration_s,
+                            realtime, clock, loop_options)
+    except BaseException as exc:
+        if built is not None:  # stopped between the set-up and the loop
+            _release(built[0], built[2], exc)
+        raise
+    link, ctrl, recorder, duration, loop_options = built
+    return run_loop(link, ctrl, sc.faults, sc.dt_s, duration, build_metrics(sc),
+                    recorder=recorder, **loop_options)
+
+
+def _set_up(sc: Scenario, controller: str, plant: str, plant_options: dict[str, Any] | None,
+            record_dir: str | Path | None, duration_s: float | None, realtime: bool,
+            clock: Any, loop_options: dict[str, Any]):
     spec = sc.controller(controller)
     duration = sc.duration_s if duration_s is None else duration_s
     opts = dict(plant_options or {})
@@ -48,6 +71,7 @@ def run_scenario(sc: Scenario, controller: str = "ftc", plant: str = "reference"
     link = make_link(plant, robot=sc.robot, initial=sc.initial, dt_s=sc.dt_s,
                      rk4_step_s=sc.rk4_step_s, **opts)
     recorder = None
+    meta: dict[str, Any] = {}
     if record_dir is not None:
         meta = {
             "wmr_hil_version": __version__,
@@ -60,31 +84,51 @@ def run_scenario(sc: Scenario, controller: str = "ftc", plant: str = "reference"
                            "v_max_mps": spec.v_max_mps, "omega_max_radps": spec.omega_max_radps},
             "plant": {"link": plant, "options": {k: str(v) for k, v in opts.items()}},
             "dt_s": sc.dt_s, "duration_s": duration,
+            "run": {"realtime": realtime, "clock": type(clock).__name__ if clock else "VirtualClock",
+                    **{k: v for k, v in loop_options.items()
+                       if isinstance(v, (int, float, str, bool)) or v is None}},
         }
-        try:
-            recorder = Recorder(record_dir, f"{sc.name}_{controller}_{plant}", meta)
-        except BaseException:
-            link.shutdown()  # a link (a node thread, an FMU instance) is never left behind
-            raise
-    return run_loop(link, ctrl, sc.faults, sc.dt_s, duration, build_metrics(sc),
-                    recorder=recorder, clock=clock, **loop_options)
+    try:
+        if record_dir is not None:
+            recorder = Recorder(record_dir, recording_name(sc.name, controller, plant), meta,
+                                dt_s=sc.dt_s)
+        return link, ctrl, recorder, duration, dict(loop_options, clock=clock)
+    except BaseException as exc:
+        _release(link, recorder, exc)  # a link (a node, an FMU instance) is never left behind
+        raise
+
+
+def _release(link: Any, recorder: Recorder | None, exc: BaseException) -> None:
+    try:
+        link.shutdown()
+    finally:
+        if recorder is not None:
+            recorder.close({"completed": False, "ticks": 0, "stop_reason": f"refused: {exc}"})
 
 
 def compare(sc: Scenario, controllers: tuple[str, ...] = CONTROLLER_NAMES,
             plant: str = "reference", plant_options: dict[str, Any] | None = None,
-            record_dir: str | Path | None = None) -> dict[str, Any]:
+            record_dir: str | Path | None = None, stop: StopSignals | None = None) -> dict[str, Any]:
     """Run several controllers on one scenario -> the ``compare`` JSON document.
 
     A run that stops (a bus-off, a dead drive) is reported with ``completed: false`` and
-    its reason; the metrics are those up to the stop."""
+    its reason; the metrics are those up to the stop. A stop signal (``stop``) ends the
+    run under way safely and runs no more: ``out["stopped"]`` holds the reason and the
+    controllers not run are left out."""
     out: dict[str, Any] = {"scenario": sc.name, "plant": plant, "controllers": {}, "observer": None,
                            "expect_stop": sc.model.evaluation.expect_stop}
     for name in controllers:
+        if stop is not None and stop.reason is not None:
+            out["stopped"] = stop.reason
+            break
         try:
-            res = run_scenario(sc, name, plant, plant_options, record_dir)
+            res = run_scenario(sc, name, plant, plant_options, record_dir, stop=stop)
         except WmrHilError as exc:
             res = getattr(exc, "result", None)
             if res is None:  # refused at start: nothing ran
+                if stop is not None and stop.reason is not None:
+                    out["stopped"] = stop.reason
+                    break
                 raise
         out["controllers"][name] = dict(res.metrics, completed=res.completed, ticks=res.ticks,
                                         stop_reason=res.stop_reason, **res.extra)
