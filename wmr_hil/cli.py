@@ -9,8 +9,11 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from .config import MAX_DURATION_S
 from .controllers import CONTROLLER_NAMES
-from .exceptions import BadInputError, ConfigError, WmrHilError
+from .exceptions import BadInputError, ConfigError, RunStopped, WmrHilError
+from .inputs import number
+from .stopping import StopSignals
 
 PLANTS = ("reference", "fmu", "can", "zenoh")
 
@@ -75,9 +78,8 @@ def _plant_options(args: argparse.Namespace) -> dict[str, Any]:
     opts: dict[str, Any] = {}
     if getattr(args, "plant_config", None):
         opts["plant_config"] = args.plant_config
-    for key in ("link_config",):
-        if getattr(args, key, None):
-            opts[key] = getattr(args, key)
+    if getattr(args, "link_config", None):  # zenoh's transport settings are its session file
+        opts["session_config" if args.plant == "zenoh" else "link_config"] = args.link_config
     return opts
 
 
@@ -88,10 +90,14 @@ def _load(args: argparse.Namespace, scenario: str | None = None):
     return load_scenario(path, robot_path=args.robot, controllers_path=args.controllers)
 
 
-def cmd_run(args: argparse.Namespace) -> int:
+def cmd_run(args: argparse.Namespace, stop: StopSignals) -> int:
+    from .cli_checks import check_common, check_run
     from .runner import run_scenario
-    sc = _load(args)
-    sc.controller(args.controller)
+    with stop.interruptible():
+        sc = _load(args)
+        sc.controller(args.controller)
+        check_common(args)
+        check_run(args, sc.dt_s)
     clock = None
     if args.realtime:
         from .clock import WallClock
@@ -99,22 +105,34 @@ def cmd_run(args: argparse.Namespace) -> int:
                           cpu=args.cpu)
     error: BaseException | None = None
     telemetry = None
-    if args.telemetry:
-        from .telemetry import TelemetryPublisher
-        listen = [args.telemetry_listen] if args.telemetry_listen else None
-        telemetry = TelemetryPublisher(args.telemetry_config, args.robot_id,
-                                       every_n_ticks=args.telemetry_every, listen=listen)
-        print(f"telemetry: zenoh key '{telemetry.key}' every {args.telemetry_every} ticks; "
-              f"connect to {telemetry.endpoint}", file=sys.stderr)
+    res = None
     try:
+        if args.telemetry:
+            from .telemetry import TelemetryPublisher
+            listen = [args.telemetry_listen] if args.telemetry_listen else None
+            with stop.interruptible():
+                telemetry = TelemetryPublisher(args.telemetry_config, args.robot_id,
+                                               every_n_ticks=args.telemetry_every, listen=listen)
+            print(f"telemetry: zenoh key '{telemetry.key}' every {args.telemetry_every} ticks; "
+                  f"connect to {telemetry.endpoint}", file=sys.stderr)
         res = run_scenario(sc, args.controller, args.plant, _plant_options(args), args.record,
                            duration_s=args.duration, realtime=args.realtime, clock=clock,
-                           watchdog_timeout_s=args.watchdog_ms / 1e3, telemetry=telemetry)
-    except (WmrHilError, KeyboardInterrupt) as exc:
+                           watchdog_timeout_s=args.watchdog_ms / 1e3, telemetry=telemetry,
+                           stop=stop)
+    except WmrHilError as exc:
         res = getattr(exc, "result", None)
-        if res is None:
+        if res is None and not isinstance(exc, RunStopped):
             raise
         error = exc
+    finally:
+        if telemetry is not None and res is None:
+            telemetry.close()
+    if res is None:  # stopped before the run began: nothing was done
+        if args.json:
+            write_json(args.json, {"scenario": sc.name, "plant": args.plant, "controllers": {},
+                                   "completed": False, "stop_reason": str(error), "ticks": 0})
+        print(f"error: {error} (before the run started)", file=sys.stderr)
+        return 1
     doc = {"scenario": sc.name, "plant": args.plant, "controllers": {args.controller: res.metrics},
            "observer": res.observer if sc.controller(args.controller).observer else None,
            "completed": res.completed, "stop_reason": res.stop_reason, "t_end_s": res.t_end_s,
@@ -130,24 +148,36 @@ def cmd_run(args: argparse.Namespace) -> int:
     if error is not None or not res.completed:
         print(f"error: run stopped at t = {res.t_end_s:.3f} s after {res.ticks} ticks: "
               f"{res.stop_reason}", file=sys.stderr)
-        return 130 if isinstance(error, KeyboardInterrupt) else 1
+        return 1
     return 0
 
 
-def cmd_compare(args: argparse.Namespace) -> int:
+def cmd_compare(args: argparse.Namespace, stop: StopSignals) -> int:
+    from .cli_checks import check_common, check_controllers_list, check_unique_scenarios
     from .exceptions import LinkInitializationError
+    from .recording import recording_name
     from .runner import compare
-    names = tuple(n.strip() for n in args.controllers_list.split(",") if n.strip())
+    with stop.interruptible():
+        names = check_controllers_list(args.controllers_list)
+        check_common(args)
+        scenarios = []
+        for path in args.scenario:  # every file checked before the first run
+            sc = _load(args, path)
+            for n in names:
+                sc.controller(n)
+            scenarios.append(sc)
+        check_unique_scenarios([sc.name for sc in scenarios])
     docs, bad = [], 0
-    for path in args.scenario:
-        sc = _load(args, path)
-        for n in names:
-            sc.controller(n)
+    stopped = None
+    for sc in scenarios:
         record = args.record
         if args.plot and record is None:
             record = Path(args.plot) / "recordings"
         try:
-            doc = compare(sc, names, args.plant, _plant_options(args), record)
+            doc = compare(sc, names, args.plant, _plant_options(args), record, stop=stop)
+        except RunStopped as exc:  # a signal while setting up, nothing ran
+            stopped = exc.reason
+            break
         except LinkInitializationError as exc:
             if len(args.scenario) == 1:
                 raise
@@ -155,27 +185,42 @@ def cmd_compare(args: argparse.Namespace) -> int:
             print(f"scenario {sc.name} on plant '{args.plant}': refused at start: {exc}\n")
             docs.append({"scenario": sc.name, "plant": args.plant, "refused": str(exc)})
             continue
-        print(format_table(doc) + ("\n" if len(args.scenario) > 1 else ""))
-        stopped = [n for n, m in doc["controllers"].items() if not m["completed"]]
-        if bool(stopped) != bool(doc["expect_stop"]) or (doc["expect_stop"] and len(stopped) != len(names)):
+        if doc["controllers"]:
+            print(format_table(doc) + ("\n" if len(args.scenario) > 1 else ""))
+        docs.append(doc)
+        if doc.get("stopped"):
+            stopped = doc["stopped"]
+            break
+        ran = doc["controllers"]
+        halted = [n for n, m in ran.items() if not m["completed"]]
+        if bool(halted) != bool(doc["expect_stop"]) or (doc["expect_stop"] and len(halted) != len(names)):
             bad += 1
-            print(f"error: scenario {sc.name}: runs stopped: {', '.join(stopped) or 'none'} "
+            print(f"error: scenario {sc.name}: runs stopped: {', '.join(halted) or 'none'} "
                   f"(the scenario {'expects' if doc['expect_stop'] else 'does not expect'} a stop)",
                   file=sys.stderr)
-        docs.append(doc)
         if args.plot:
             from .plot import plot_recordings
-            paths = [Path(record) / f"{sc.name}_{n}_{args.plant}.csv" for n in names]
+            paths = [Path(record) / (recording_name(sc.name, n, args.plant) + ".csv") for n in names]
             for p in plot_recordings(paths, args.plot, prefix=sc.name):
                 print(f"wrote {p}")
     if args.json:
-        write_json(args.json, docs[0] if len(docs) == 1 else {"scenarios": docs})
+        out = docs[0] if len(docs) == 1 and len(args.scenario) == 1 else {"scenarios": docs}
+        if stopped:
+            out = dict(out, stopped=stopped)
+        write_json(args.json, out)
+    if stopped:
+        done = sum(len(d.get("controllers", {})) for d in docs)
+        print(f"error: compare stopped ({stopped}) after {done} run(s); the results so far are "
+              "kept", file=sys.stderr)
+        return 1
     return 1 if bad else 0
 
 
 def cmd_plot(args: argparse.Namespace) -> int:
+    from .inputs import check_output_dir
     from .plot import plot_recordings
     out = args.out or str(Path(args.recordings[0]).parent)
+    check_output_dir(out, "--out" if args.out else "plot output folder")
     for p in plot_recordings(args.recordings, out):
         print(f"wrote {p}")
     return 0
@@ -210,6 +255,9 @@ def cmd_validate(args: argparse.Namespace) -> int:
 
 def cmd_fmu_build(args: argparse.Namespace) -> int:
     from .fmubuild import build_fmus
+    from .inputs import check_output_dir
+    if args.out is not None:
+        check_output_dir(args.out, "--out")
     for version, path in build_fmus(Path(args.out) if args.out else None, force=args.force).items():
         print(f"FMI {version}: {path}")
     return 0
@@ -225,8 +273,10 @@ def _add_scenario_args(p: argparse.ArgumentParser, many: bool = False) -> None:
     p.add_argument("--plant", choices=PLANTS, default="fmu",
                    help="plant link (default: fmu, the project's own plant FMU, built on first "
                         "use; reference: the pure-Python plant)")
-    p.add_argument("--plant-config", help="plant mapping file (FMU link) or link settings")
-    p.add_argument("--link-config", help="transport settings file (CAN, zenoh)")
+    p.add_argument("--plant-config", help="plant mapping file of the FMU (fmu, and the FMU a "
+                                          "can or zenoh node serves)")
+    p.add_argument("--link-config", help="transport settings file: CAN settings (can.toml) or "
+                                         "the zenoh session config (json5)")
     p.add_argument("--robot", help="robot file (default: robot.toml next to the scenarios)")
     p.add_argument("--controllers", help="controllers file (default: controllers.toml)")
     p.add_argument("--json", metavar="FILE", help="write the results as JSON")
@@ -241,24 +291,31 @@ def build_parser() -> argparse.ArgumentParser:
     _add_scenario_args(p)
     p.add_argument("--controller", default="ftc",
                    help=f"controller name from the controllers file ({', '.join(CONTROLLER_NAMES)}, ...)")
-    p.add_argument("--duration", type=float, help="override the scenario's duration [s]")
+    # every number is checked as it is parsed (wmr_hil.inputs.number): NaN, inf, out of range
+    p.add_argument("--duration", type=number(float, gt=0, le=MAX_DURATION_S), metavar="S",
+                   help="override the scenario's duration [s] (a whole number of periods)")
     p.add_argument("--realtime", action="store_true",
                    help="run on the wall clock (absolute deadlines) instead of virtual time")
-    p.add_argument("--rt-priority", type=int, metavar="N",
+    p.add_argument("--rt-priority", type=number(int, ge=1, le=99), metavar="N",
                    help="with --realtime: SCHED_FIFO priority 1-99 where permitted")
-    p.add_argument("--cpu", type=int, metavar="N", help="with --realtime: pin to CPU N")
-    p.add_argument("--spin-margin-us", type=float, default=300.0,
-                   help="with --realtime: sleep until this long before a deadline, then spin")
-    p.add_argument("--watchdog-ms", type=float, default=100.0,
-                   help="stop when no fresh measurement arrives for this long (wall clock)")
+    p.add_argument("--cpu", type=number(int, ge=0, le=65535), metavar="N",
+                   help="with --realtime: pin to CPU N (one this process may run on)")
+    p.add_argument("--spin-margin-us", type=number(float, ge=0, le=100_000), metavar="US",
+                   help="with --realtime: sleep until this long before a deadline, then spin "
+                        "(default 300)")
+    p.add_argument("--watchdog-ms", type=number(float, gt=0, le=3_600_000), metavar="MS",
+                   help="with --realtime: stop when no fresh measurement arrives for this long "
+                        "(default 100)")
     p.add_argument("--telemetry", action="store_true",
                    help="publish live state on zenoh (loopback-only session; see docs/zenoh.md)")
-    p.add_argument("--telemetry-every", type=int, default=10, metavar="N",
-                   help="publish one telemetry message every N ticks (default 10)")
+    p.add_argument("--telemetry-every", type=number(int, ge=1, le=1_000_000), metavar="N",
+                   help="with --telemetry: one message every N ticks (default 10)")
     p.add_argument("--telemetry-listen", metavar="ENDPOINT",
-                   help="zenoh endpoint to listen on, e.g. tcp/127.0.0.1:7448 (default: a free port)")
-    p.add_argument("--telemetry-config", metavar="FILE", help="zenoh session config (json5)")
-    p.add_argument("--robot-id", default="wmr1", help="robot name in the zenoh keys")
+                   help="with --telemetry: zenoh endpoint to listen on, e.g. tcp/127.0.0.1:7448 "
+                        "(default: a free port)")
+    p.add_argument("--telemetry-config", metavar="FILE",
+                   help="with --telemetry: zenoh session config (json5)")
+    p.add_argument("--robot-id", help="with --telemetry: robot name in the zenoh keys (default wmr1)")
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("compare", help="run pid, ipid and ftc on scenarios and tabulate")
@@ -304,6 +361,9 @@ def main(argv: list[str] | None = None) -> int:
     ap = build_parser()
     args = ap.parse_args(argv)
     try:
+        if args.func in (cmd_run, cmd_compare):  # SIGINT/SIGTERM: a safe stop, exit 1
+            with StopSignals() as stop:
+                return int(args.func(args, stop) or 0)
         return int(args.func(args) or 0)
     except BadInputError as exc:  # a value, file, flag, FMU or bus setting: exit 2
         print(f"error: {exc}", file=sys.stderr)
