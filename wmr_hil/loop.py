@@ -251,11 +251,15 @@ def run_loop(link: Link, controller: Controller, faults: Any, dt_s: float,
             timing = (timing_stats(lateness, compute, ticks, missed, longest_stall, period)
                       if wall else None)
             try:
+                shut = False
                 try:
-                    _safe_stop(layer, recorder, row, m, ticks * dt_s if not wall else
-                               (clock.now_ns() - t_start) * 1e-9 if ticks else 0.0, stop_reason)
+                    layer.shutdown()  # commands zero torque, then releases the link
+                    shut = True
                 finally:
-                    layer.shutdown()
+                    _record_stop(layer, recorder, row, m, ticks * dt_s if not wall else
+                                 (clock.now_ns() - t_start) * 1e-9 if ticks else 0.0,
+                                 stop_reason if shut else f"{stop_reason or 'end'}; the link's "
+                                 "shutdown (zero torque) failed")
             finally:
                 if isinstance(clock, WallClock):
                     clock.restore()
@@ -282,15 +286,11 @@ def run_loop(link: Link, controller: Controller, faults: Any, dt_s: float,
     return result
 
 
-def _safe_stop(layer: FaultLayer, recorder: Recorder | None, row: tuple | None,
-               m: Any, t_s: float, reason: str | None) -> None:
-    """Command zero torque (past the fault layer's actuator faults: the safe state is not
-    faulted) and record it as the last row: the tick's time, the latest measurement, zero
-    torque commanded and applied; the controller's columns as at the last tick."""
-    try:
-        layer.command_zero()
-    except Exception as exc:  # noqa: BLE001 - the link's shutdown tries again
-        reason = f"{reason or 'end'}; zero torque not confirmed: {type(exc).__name__}: {exc}"
+def _record_stop(layer: FaultLayer, recorder: Recorder | None, row: tuple | None,
+                 m: Any, t_s: float, reason: str | None) -> None:
+    """The recording's last row: the zero torque the link's shutdown commanded (past the
+    fault layer's actuator faults: the safe state is not faulted), at the time of the
+    latest measurement; the controller's columns as at the last tick."""
     if recorder is None or m is None:
         return
     mt = layer.true_measurement or m
