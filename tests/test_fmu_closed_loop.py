@@ -80,10 +80,14 @@ def test_case2_on_a_plant_without_fault_inputs_is_refused(case2, acme):
     with pytest.raises(UnsupportedChannelError) as ei:
         run_scenario(case2, "ftc", "fmu", {"plant_config": acme})
     msg = str(ei.value)
-    assert "omega_loss_frac, v_loss_frac" in msg and "does not offer" in msg
+    for frag in ("scenario case2 cannot run", "faults[0]: v_loss_frac", "faults[1]: omega_loss_frac",
+                 "a fault in [[faults]]", "ACME DiffDrive 3000", "cannot be emulated at the interface",
+                 "under [plant_channels] in " + acme):
+        assert frag in msg, frag
+    assert "model_error" not in msg  # the mass and inertia are realised (natively here)
     code, out, err = run_cli("compare", str(SCENARIOS / "case2.toml"), "--plant", "fmu",
                              "--plant-config", acme)
-    assert code != 0 and "v_loss_frac" in err
+    assert code == 2 and "v_loss_frac" in err and "Traceback" not in err
 
 
 def test_compare_on_fmu_from_the_cli(tmp_path):

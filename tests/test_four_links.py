@@ -66,8 +66,9 @@ def test_compare_over_the_catalogue(tmp_path):
         "bus_off")]
     code, out, err = run_cli("compare", *map(str, files), "--plant", "reference",
                              "--json", str(tmp_path / "cat.json"))
-    # bus_off cannot run on the reference plant: reported, and the exit code says so
-    assert code == 1 and "bus_off on plant 'reference': refused at start" in out
+    # bus_off cannot be realised on the reference plant: reported, the others run, and the
+    # exit code says bad input (2)
+    assert code == 2 and "bus_off on plant 'reference': refused at start" in out
     doc = json.loads((tmp_path / "cat.json").read_text())
     by = {d["scenario"]: d for d in doc["scenarios"]}
     assert set(by) == {f.stem for f in files}

@@ -32,7 +32,7 @@ def format_table(doc: dict[str, Any]) -> str:
     heads = ("rmse x [m]", "rmse y [m]", "rmse θ [rad]", "rmse pos [m]", "max pos [m]",
              "after fault")
     lines = [f"scenario {doc['scenario']} on plant '{doc.get('plant', '?')}'",
-             "controller".ljust(11) + "".join(h.rjust(13) for h in heads)
+             *plant_lines(doc), "controller".ljust(11) + "".join(h.rjust(13) for h in heads)
              + "  detected [s]  isolated"]
     for name, m in doc["controllers"].items():
         iso = m.get("isolation_channel")
@@ -51,6 +51,21 @@ def format_table(doc: dict[str, Any]) -> str:
             f"{_fmt(det, 0).strip()} s{delay}; rmse Δv̂ {_fmt(obs.get('rmse_dv_estimate_mps'), 0).strip()} m/s, "
             f"rmse Δω̂ {_fmt(obs.get('rmse_domega_estimate_radps'), 0).strip()} rad/s")
     return "\n".join(lines)
+
+
+def plant_lines(doc: dict[str, Any]) -> list[str]:
+    """The table header's plant lines: the FMU in use, and how each plant channel of the
+    scenario is realised on it (native, emulated)."""
+    out = []
+    fmu = (doc.get("plant_info") or {}).get("fmu")
+    if fmu:
+        tok = ("guid", fmu["guid"]) if "guid" in fmu else ("instantiationToken", fmu.get("instantiation_token"))
+        out.append(f"  FMU: {fmu['model_name']} (FMI {fmu['fmi_version']}, {tok[0]} {tok[1]}), "
+                   f"{fmu['path']}; mapping {doc['plant_info'].get('mapping')}")
+    for ch, r in (doc.get("realisation") or {}).items():
+        line = f"  {ch} ({', '.join(r['declared_in'])}): {r['detail']}"
+        out.append(line + (f"; {r['note']}" if r.get("note") else ""))
+    return out
 
 
 def _json_default(o: Any) -> Any:
@@ -133,7 +148,8 @@ def cmd_run(args: argparse.Namespace, stop: StopSignals) -> int:
                                    "completed": False, "stop_reason": str(error), "ticks": 0})
         print(f"error: {error} (before the run started)", file=sys.stderr)
         return 1
-    doc = {"scenario": sc.name, "plant": args.plant, "controllers": {args.controller: res.metrics},
+    doc = {"scenario": sc.name, "plant": args.plant, "plant_info": res.plant,
+           "realisation": res.realisation, "controllers": {args.controller: res.metrics},
            "observer": res.observer if sc.controller(args.controller).observer else None,
            "completed": res.completed, "stop_reason": res.stop_reason, "t_end_s": res.t_end_s,
            "ticks": res.ticks}
@@ -167,7 +183,7 @@ def cmd_compare(args: argparse.Namespace, stop: StopSignals) -> int:
                 sc.controller(n)
             scenarios.append(sc)
         check_unique_scenarios([sc.name for sc in scenarios])
-    docs, bad = [], 0
+    docs, bad, refused = [], 0, 0
     stopped = None
     for sc in scenarios:
         record = args.record
@@ -181,7 +197,10 @@ def cmd_compare(args: argparse.Namespace, stop: StopSignals) -> int:
         except LinkInitializationError as exc:
             if len(args.scenario) == 1:
                 raise
-            bad += 1
+            if isinstance(exc, BadInputError):  # not realisable on this plant: exit 2
+                refused += 1
+            else:
+                bad += 1
             print(f"scenario {sc.name} on plant '{args.plant}': refused at start: {exc}\n")
             docs.append({"scenario": sc.name, "plant": args.plant, "refused": str(exc)})
             continue
@@ -213,7 +232,7 @@ def cmd_compare(args: argparse.Namespace, stop: StopSignals) -> int:
         print(f"error: compare stopped ({stopped}) after {done} run(s); the results so far are "
               "kept", file=sys.stderr)
         return 1
-    return 1 if bad else 0
+    return 2 if refused else 1 if bad else 0
 
 
 def cmd_plot(args: argparse.Namespace) -> int:

@@ -67,8 +67,10 @@ class PlantError(LinkOperationError):
     """The plant itself reported a failure (an FMI status, a non-finite output)."""
 
 
-class UnsupportedChannelError(LinkInitializationError):
-    """A scenario needs a plant channel the plant does not offer."""
+class UnsupportedChannelError(LinkConfigError):
+    """A scenario cannot be realised on the plant at hand (a plant channel it needs that the
+    plant neither offers nor the interface can emulate, a CAN-only fault elsewhere): bad
+    input, exit 2."""
 
 
 class RunStopped(WmrHilError):

@@ -27,6 +27,7 @@ from typing import Any, Iterable
 from .exceptions import ConfigError, UnsupportedChannelError
 from .link import Link
 from .params import RobotParams
+from .realise import realise
 from .schedule import ScheduledChannel
 from .signals import PLANT_CHANNELS, Measurement
 
@@ -159,12 +160,13 @@ class _Active:
 
 class FaultLayer(Link):
     """Wraps ``inner`` and applies ``faults`` (FaultSpec list) on every tick. ``robot``
-    (the controller's model) gives the wheel geometry for encoder faults."""
+    (the controller's model) gives the wheel geometry for encoder faults, and the nominal
+    mass and inertia of an emulated mass or inertia change (:mod:`wmr_hil.realise`)."""
 
     time_mode = "lockstep"
 
     def __init__(self, inner: Link, faults: Iterable[FaultSpec], dt_s: float,
-                 robot: RobotParams | None = None):
+                 robot: RobotParams | None = None, scenario: str | None = None):
         self.inner = inner
         self.robot = robot if robot is not None else RobotParams()
         self.name = inner.name
@@ -175,15 +177,21 @@ class FaultLayer(Link):
         problems = [p for f in self.specs for p in check_spec(f)]
         if problems:
             raise ConfigError(problems)
-        self._check_link()
+        self._check_link(scenario)
         self.t = 0.0
         self._plant: dict[str, list] = {}
         for f in self.specs:
             if f.category == "plant":
                 self._plant.setdefault(f.channel, []).append(f.magnitude().compile())
-        self._plant_items = [(c, fns, inner.plant_input_setter(c)) for c, fns in self._plant.items()]
+        emulated = self.realisation.emulated
+        self._plant_items = [(c, fns, inner.plant_input_setter(c)) for c, fns in self._plant.items()
+                             if c not in emulated]
         self.injected = {c: 0.0 for c in self._plant}
         self._last_set: dict[str, float | None] = {c: None for c in self._plant}
+        # emulated mass / inertia: torque sum and difference scaled by m/(m+dm), I/(I+dI)
+        self._emul_items = [(c, self._plant[c]) for c in emulated]
+        self._emulating = bool(emulated)
+        self._k_sum = self._k_diff = 1.0
         self._act = [_Active(f, dt_s) for f in self.specs if f.category == "actuator"]
         self._sens = [_Active(f, dt_s) for f in self.specs if f.category == "sensor"]
         # each direction has its own state and random stream (commands out, samples in)
@@ -212,10 +220,9 @@ class FaultLayer(Link):
         if self._can:
             self.inner.install_bus_faults(self._can)  # type: ignore[attr-defined]
 
-    def _check_link(self) -> None:
-        """Refuse at start what this link cannot carry."""
-        need = {f.channel for f in self.specs if f.category == "plant"}
-        self.inner.require_channels(need, what="faults")
+    def _check_link(self, scenario: str | None) -> None:
+        """Refuse at start what this link cannot carry; decide what is emulated."""
+        self.realisation = realise(self.specs, self.inner, self.robot, scenario)
         can_faults = [f for f in self.specs if f.category == "bus" and f.kind in CAN_BUS_KINDS]
         if can_faults and not hasattr(self.inner, "install_bus_faults"):
             kinds = ", ".join(sorted({f.kind for f in can_faults}))
@@ -249,6 +256,28 @@ class FaultLayer(Link):
             if v != last[c]:
                 setter(v)
                 last[c] = v
+        if self._emulating:
+            self._emulate(t)
+
+    def _emulate(self, t: float) -> None:
+        """The emulated channels' values for ``[t, t + dt)`` -> the torque scale factors."""
+        inj, changed = self.injected, False
+        for c, fns in self._emul_items:
+            v = 0.0
+            for fn in fns:
+                v += fn(t)
+            if v != inj[c]:
+                inj[c] = v
+                changed = True
+        if changed:
+            m, i = self.robot.mass_kg, self.robot.inertia_kgm2
+            dm, di = inj.get("delta_mass_kg", 0.0), inj.get("delta_inertia_kgm2", 0.0)
+            if not (m + dm > 0 and i + di > 0):
+                raise ConfigError(f"{'delta_mass_kg' if not m + dm > 0 else 'delta_inertia_kgm2'}: "
+                                  f"m + dm = {m + dm!r} kg, I + dI = {i + di!r} kg m^2 at t = {t} s; "
+                                  "both must stay > 0")
+            self._k_sum = m / (m + dm)
+            self._k_diff = i / (i + di)
 
     def start(self) -> Measurement:
         m = self.inner.start()
@@ -305,7 +334,13 @@ class FaultLayer(Link):
         return cmd
 
     def deliver(self, tau_left_nm: float, tau_right_nm: float, dt_s: float) -> Measurement:
-        """Send the (already faulted) torques; bus and sensor faults on the measurement."""
+        """Send the (already faulted) torques (scaled when the mass or inertia is emulated);
+        bus and sensor faults on the measurement."""
+        if self._emulating:  # eq. 10 at the interface: see wmr_hil.realise
+            s = self._k_sum * (tau_left_nm + tau_right_nm)
+            d = self._k_diff * (tau_left_nm - tau_right_nm)
+            tau_left_nm = 0.5 * (s + d)
+            tau_right_nm = 0.5 * (s - d)
         if self._passthrough:
             m = self.inner.exchange(tau_left_nm, tau_right_nm, dt_s)
             self.true_measurement = m
@@ -402,6 +437,9 @@ class FaultLayer(Link):
 
     def set_plant_input(self, channel: str, value: float) -> None:
         self.inner.set_plant_input(channel, value)
+
+    def describe(self) -> dict[str, Any]:
+        return self.inner.describe()
 
     def command_zero(self) -> None:
         self.inner.command_zero()

@@ -43,6 +43,9 @@ class Link(ABC):
     time_mode: ClassVar[str] = "lockstep"
     #: plant-side channels this plant honours (subset of signals.PLANT_CHANNELS)
     plant_channels: frozenset[str] = frozenset()
+    #: True when the plant is the paper's rigid-body model (eq. 9-10); None: not known
+    #: (a third-party FMU, real drives). Decides whether an emulation is exact.
+    rigid_body: bool | None = None
 
     _is_shutdown: bool = False
 
@@ -79,6 +82,23 @@ class Link(ABC):
                 f"{what} needs plant channel(s) {', '.join(missing)} that plant '{self.name}' "
                 f"does not offer; it offers: {', '.join(sorted(self.plant_channels)) or 'none'}"
             )
+
+    def describe(self) -> dict[str, Any]:
+        """What this plant is (the table header, the JSON, the recording meta)."""
+        return {"link": self.name}
+
+    def robot_fields(self) -> frozenset[str]:
+        """The robot file's fields the plant is known to be built with (``mass_kg``...)."""
+        return frozenset()
+
+    def channel_detail(self, channel: str) -> str:
+        """How a plant channel this plant offers reaches it (the realisation report)."""
+        return f"native: plant input of link '{self.name}'"
+
+    def channel_fix(self, channel: str) -> str:
+        """What would make this plant offer ``channel`` natively (for a refusal)."""
+        return (f"run it on a plant that offers {channel} (the reference plant and the "
+                f"project's own FMU offer every plant channel)")
 
     def command_zero(self) -> None:
         """Command zero torque now (safe state). Links with a bus override this."""

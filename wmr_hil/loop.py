@@ -53,6 +53,9 @@ class RunResult:
     observer: dict[str, Any]
     timing: dict[str, Any] | None = None
     extra: dict[str, Any] = field(default_factory=dict)
+    #: what the plant is, and how the scenario was realised on it (set by the runner)
+    plant: dict[str, Any] | None = None
+    realisation: dict[str, Any] | None = None
 
     def as_dict(self) -> dict[str, Any]:
         d = {

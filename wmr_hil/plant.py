@@ -195,6 +195,13 @@ class ReferencePlantLink(Link):
     name = "reference"
     time_mode = "lockstep"
     plant_channels = frozenset(PLANT_CHANNELS)
+    rigid_body = True  # eq. 9-10 with the robot file's parameters
+
+    def robot_fields(self) -> frozenset[str]:
+        return frozenset(RobotParams.__slots__)
+
+    def describe(self) -> dict:
+        return {"link": self.name, "model": "pure-Python rigid-body plant (eq. 2, 9-11), RK4"}
 
     def __init__(self, robot: RobotParams, initial: InitialState, rk4_step_s: float = 1e-3,
                  **_ignored: object):

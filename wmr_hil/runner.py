@@ -11,6 +11,7 @@ from . import __version__
 from .config import Scenario
 from .controllers import CONTROLLER_NAMES, Controller
 from .exceptions import WmrHilError
+from .faults import FaultLayer
 from .link import make_link
 from .clock import WallClock
 from .loop import RunResult, run_loop
@@ -44,9 +45,18 @@ def run_scenario(sc: Scenario, controller: str = "ftc", plant: str = "reference"
         if built is not None:  # stopped between the set-up and the loop
             _release(built[0], built[2], exc)
         raise
-    link, ctrl, recorder, duration, loop_options = built
-    return run_loop(link, ctrl, sc.faults, sc.dt_s, duration, build_metrics(sc),
-                    recorder=recorder, **loop_options)
+    link, ctrl, recorder, duration, loop_options, layer = built
+    plant_info, realisation = layer.describe(), layer.realisation.as_dict()
+    try:
+        res = run_loop(link, ctrl, layer, sc.dt_s, duration, build_metrics(sc),
+                       recorder=recorder, **loop_options)
+    except WmrHilError as exc:
+        res = getattr(exc, "result", None)
+        if res is not None:
+            res.plant, res.realisation = plant_info, realisation
+        raise
+    res.plant, res.realisation = plant_info, realisation
+    return res
 
 
 def _set_up(sc: Scenario, controller: str, plant: str, plant_options: dict[str, Any] | None,
@@ -70,6 +80,11 @@ def _set_up(sc: Scenario, controller: str, plant: str, plant_options: dict[str, 
     loop_options.setdefault("isolator", iso)
     link = make_link(plant, robot=sc.robot, initial=sc.initial, dt_s=sc.dt_s,
                      rk4_step_s=sc.rk4_step_s, **opts)
+    try:  # the scenario realised on this plant (native, emulated, or refused: exit 2)
+        layer = FaultLayer(link, sc.faults, sc.dt_s, spec.model, scenario=sc.name)
+    except BaseException as exc:
+        _release(link, None, exc)
+        raise
     recorder = None
     meta: dict[str, Any] = {}
     if record_dir is not None:
@@ -82,7 +97,8 @@ def _set_up(sc: Scenario, controller: str, plant: str, plant_options: dict[str, 
                            "lookahead_m": spec.lookahead_m, "gains": spec.gains,
                            "k_fo": spec.k_fo, "estimator_window_s": spec.estimator_window_s,
                            "v_max_mps": spec.v_max_mps, "omega_max_radps": spec.omega_max_radps},
-            "plant": {"link": plant, "options": {k: str(v) for k, v in opts.items()}},
+            "plant": {**layer.describe(), "link": plant, "options": {k: str(v) for k, v in opts.items()}},
+            "realisation": layer.realisation.as_dict(),
             "dt_s": sc.dt_s, "duration_s": duration,
             "run": {"realtime": realtime, "clock": type(clock).__name__ if clock else "VirtualClock",
                     **{k: v for k, v in loop_options.items()
@@ -92,7 +108,7 @@ def _set_up(sc: Scenario, controller: str, plant: str, plant_options: dict[str, 
         if record_dir is not None:
             recorder = Recorder(record_dir, recording_name(sc.name, controller, plant), meta,
                                 dt_s=sc.dt_s)
-        return link, ctrl, recorder, duration, dict(loop_options, clock=clock)
+        return link, ctrl, recorder, duration, dict(loop_options, clock=clock), layer
     except BaseException as exc:
         _release(link, recorder, exc)  # a link (a node, an FMU instance) is never left behind
         raise
@@ -115,7 +131,8 @@ def compare(sc: Scenario, controllers: tuple[str, ...] = CONTROLLER_NAMES,
     its reason; the metrics are those up to the stop. A stop signal (``stop``) ends the
     run under way safely and runs no more: ``out["stopped"]`` holds the reason and the
     controllers not run are left out."""
-    out: dict[str, Any] = {"scenario": sc.name, "plant": plant, "controllers": {}, "observer": None,
+    out: dict[str, Any] = {"scenario": sc.name, "plant": plant, "plant_info": None,
+                           "realisation": None, "controllers": {}, "observer": None,
                            "expect_stop": sc.model.evaluation.expect_stop}
     for name in controllers:
         if stop is not None and stop.reason is not None:
@@ -130,6 +147,7 @@ def compare(sc: Scenario, controllers: tuple[str, ...] = CONTROLLER_NAMES,
                     out["stopped"] = stop.reason
                     break
                 raise
+        out["plant_info"], out["realisation"] = res.plant, res.realisation
         out["controllers"][name] = dict(res.metrics, completed=res.completed, ticks=res.ticks,
                                         stop_reason=res.stop_reason, **res.extra)
         obs = dict(res.observer, controller=name)

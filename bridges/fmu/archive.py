@@ -8,7 +8,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from wmr_hil.exceptions import LinkInitializationError
+from wmr_hil.exceptions import LinkConfigError, LinkInitializationError
 
 from .mapping import PlantMapping
 
@@ -25,30 +25,31 @@ class FmuInfo:
 
 
 def inspect_fmu(mp: PlantMapping) -> FmuInfo:
-    """Find and check the mapping's FMU (file, archive, model description, version, binary)."""
+    """Find and check the mapping's FMU (file, archive, model description, version).
+    Each refusal is a :class:`LinkConfigError` (bad input, exit 2)."""
     import fmpy
     from fmpy import read_model_description
 
     where = f"{mp.source}: fmu.path"
     fmu_file = Path(mp.fmu_file())
     if not fmu_file.is_file():
-        raise LinkInitializationError(f"{where}: FMU file '{fmu_file}' not found")
+        raise LinkConfigError(f"{where}: FMU file '{fmu_file}' not found")
     if not zipfile.is_zipfile(fmu_file):
-        raise LinkInitializationError(f"{where}: '{fmu_file}' is not an FMU (not a ZIP archive)")
+        raise LinkConfigError(f"{where}: '{fmu_file}' is not an FMU (not a ZIP archive)")
     try:
         md = read_model_description(str(fmu_file), validate=False)
     except Exception as exc:
-        raise LinkInitializationError(
+        raise LinkConfigError(
             f"{where}: '{fmu_file}' is corrupt: cannot read modelDescription.xml: {exc}") from exc
     version = md.fmiVersion or "?"
     major = version.split(".")[0]
     if major not in ("2", "3"):
-        raise LinkInitializationError(f"{where}: '{fmu_file}' is FMI {version}; FmuLink supports FMI 2.0 and 3.0")
+        raise LinkConfigError(f"{where}: '{fmu_file}' is FMI {version}; FmuLink supports FMI 2.0 and 3.0")
     if mp.fmi_version is not None and mp.fmi_version.split(".")[0] != major:
-        raise LinkInitializationError(
+        raise LinkConfigError(
             f"{mp.source}: fmu.fmi_version: mapping says {mp.fmi_version!r} but '{fmu_file}' is FMI {version}")
     if md.coSimulation is None:
-        raise LinkInitializationError(
+        raise LinkConfigError(
             f"{where}: '{fmu_file}' ({md.modelName}) is a Model Exchange FMU only; "
             f"FmuLink needs a Co-Simulation FMU")
     ident = md.coSimulation.modelIdentifier
@@ -66,7 +67,7 @@ def check_binary(mp: PlantMapping, info: FmuInfo) -> None:
                        if n.startswith("binaries/") and n.count("/") >= 2 and n.split("/")[1]})
         srcs = " (it carries sources: compile them with fmpy.build.build_platform_binary)" \
             if any(n.startswith("sources/") and n.endswith(".c") for n in names) else ""
-        raise LinkInitializationError(
+        raise LinkConfigError(
             f"{mp.source}: fmu.path: '{info.file}' has no binary for this platform ({info.binary}); "
             f"it has binaries for: {', '.join(have) or 'none'}{srcs}")
 
@@ -92,4 +93,4 @@ def load_slave(mp: PlantMapping, info: FmuInfo, unzipdir: str):
 
         return FMU3Slave(**kwargs)
     except Exception as exc:
-        raise LinkInitializationError(f"{where}: cannot load the FMU's binary {info.binary}: {exc}") from exc
+        raise LinkConfigError(f"{where}: cannot load the FMU's binary {info.binary}: {exc}") from exc

@@ -15,7 +15,8 @@ from collections import deque
 from pathlib import Path
 from typing import Any, Mapping
 
-from wmr_hil.exceptions import LinkInitializationError, LinkOperationError, PlantError
+from wmr_hil.exceptions import (LinkConfigError, LinkInitializationError, LinkOperationError,
+                                PlantError)
 from wmr_hil.link import Link
 from wmr_hil.params import InitialState, RobotParams
 from wmr_hil.signals import Measurement
@@ -232,7 +233,7 @@ class FmuLink(FmuExchange, Link):
             if k == "theta_rad":
                 err = abs(math.remainder(got - want, 2 * math.pi))
             if err > 1e-9 * (1.0 + abs(want)):
-                raise LinkInitializationError(
+                raise LinkConfigError(
                     f"{self.mapping.source}: initial.{k} = {want!r} but FMU '{self.fmu_file.name}' starts at "
                     f"{k} = {got!r}; map the FMU parameter that sets it to \"initial.{k}\" in [parameters]")
 
@@ -281,6 +282,42 @@ class FmuLink(FmuExchange, Link):
         if self._unzipdir is not None:
             shutil.rmtree(self._unzipdir, ignore_errors=True)
             self._unzipdir = None
+
+    # -- what this plant is (realisation report, table header, JSON, recording) ----------
+
+    @property
+    def rigid_body(self) -> bool | None:
+        """Our own plant FMU is the paper's rigid-body model; a third-party one: not known."""
+        return True if self.mapping.builtin is not None else None
+
+    def describe(self) -> dict[str, Any]:
+        md = self.model_description
+        token_key = "guid" if self.fmi_version == "2.0" else "instantiation_token"
+        return {"link": self.name, "mapping": self.mapping.source,
+                "fmu": {"path": str(self.fmu_file), "model_name": md.modelName,
+                        "fmi_version": self.fmi_version, token_key: md.guid,
+                        "model_identifier": md.coSimulation.modelIdentifier,
+                        "generation_tool": md.generationTool}}
+
+    def robot_fields(self) -> frozenset[str]:
+        return frozenset(p.ref.partition(".")[2] for p in self.mapping.parameters.values()
+                         if p.ref is not None and p.ref.startswith("robot."))
+
+    def channel_detail(self, channel: str) -> str:
+        s = self.mapping.plant_channels[channel]
+        conv = "" if (s.scale, s.offset) == (1.0, 0.0) else \
+            f" (fmu = {s.scale:g} * ours{f' + {s.offset:g}' if s.offset else ''})"
+        return f"native: FMU input '{s.variable}'{conv}"
+
+    def channel_fix(self, channel: str) -> str:
+        used = {s.variable for sec in (self.mapping.commands, self.mapping.plant_channels)
+                for s in sec.values()}
+        free = [v.name for v in self.model_description.modelVariables
+                if v.causality == "input" and v.name not in used]
+        return (f"map an FMU input that sets it under [plant_channels] in {self.mapping.source} "
+                f"({channel} = {{ variable = \"<FMU input>\", scale = ... }}); this FMU's unmapped "
+                f"inputs are: {', '.join(free) or 'none'}. Or run it on a plant that offers it "
+                f"(--plant reference, or the project's own FMU)")
 
     @property
     def t_s(self) -> float:

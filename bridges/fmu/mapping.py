@@ -10,7 +10,7 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any, Mapping
 
-from wmr_hil.exceptions import ConfigError, LinkInitializationError
+from wmr_hil.exceptions import ConfigError, LinkConfigError, LinkInitializationError
 from wmr_hil.params import InitialState, RobotParams
 from wmr_hil.resources import config_path
 from wmr_hil.signals import PLANT_CHANNELS
@@ -100,7 +100,7 @@ class PlantMapping:
             return ensure_fmu(self.fmi_version or "2.0")
         expanded = os.path.expandvars(self.path)
         if "$" in expanded:
-            raise LinkInitializationError(
+            raise LinkConfigError(
                 f"{self.source}: fmu.path: {self.path!r} names an environment variable that is not set")
         p = Path(expanded).expanduser()
         return p if p.is_absolute() else (self.base_dir / p)
