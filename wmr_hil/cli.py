@@ -379,6 +379,9 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     ap = build_parser()
     args = ap.parse_args(argv)
+    if args.command == "bridge":  # a node started by a link ends with it
+        from .procs import die_with_parent
+        die_with_parent()
     try:
         if args.func in (cmd_run, cmd_compare):  # SIGINT/SIGTERM: a safe stop, exit 1
             with StopSignals() as stop:

@@ -279,6 +279,30 @@ def load_robot(path: str | Path) -> RobotParams:
         raise ConfigError(_problems(exc), source=p.name) from None
 
 
+def robot_from_json(text: str | None, source: str = "--robot-json") -> RobotParams:
+    """Robot parameters as a node process receives them (JSON), checked like robot.toml."""
+    return _from_json(text, RobotModel, source).params() if text else RobotParams()
+
+
+def initial_from_json(text: str | None, source: str = "--initial-json") -> InitialState:
+    """The initial state as a node process receives it (JSON), checked like [initial]."""
+    return _from_json(text, InitialModel, source).state() if text else InitialState()
+
+
+def _from_json(text: str, model: type[BaseModel], source: str) -> Any:
+    import json
+    try:
+        raw = json.loads(text)
+    except ValueError as exc:
+        raise ConfigError(f"not valid JSON: {exc}, got {text[:80]!r}", source=source) from None
+    if not isinstance(raw, dict):
+        raise ConfigError(f"expected a JSON object, got {text[:80]!r}", source=source)
+    try:
+        return model.model_validate(raw)
+    except ValidationError as exc:
+        raise ConfigError(_problems(exc), source=source) from None
+
+
 def load_controllers(path: str | Path, model: RobotParams) -> dict[str, ControllerSpec]:
     p = Path(path)
     raw = read_toml(p, "controllers")

@@ -11,7 +11,7 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
-from wmr_hil.exceptions import ConfigError, LinkInitializationError
+from wmr_hil.exceptions import BadInputError, LinkInitializationError, WmrHilError
 from wmr_hil.params import InitialState, RobotParams
 
 from .node import CanDriveNode
@@ -76,17 +76,10 @@ def node_main(args: argparse.Namespace) -> int:
                       max_wall_step_s=args.max_wall_step_s)
     if s.interface == "virtual":
         log.warning("bridge can: the virtual interface reaches this process only")
-    try:
-        if args.robot_json:
-            robot = RobotParams(**json.loads(args.robot_json))
-        elif args.robot:
-            from wmr_hil.config import load_robot
-            robot = load_robot(args.robot)
-        else:
-            robot = RobotParams()
-        initial = InitialState(**json.loads(args.initial_json)) if args.initial_json else InitialState()
-    except (TypeError, ValueError) as exc:
-        raise ConfigError(f"--robot-json/--initial-json: {exc}") from exc
+    from wmr_hil.config import initial_from_json, load_robot, robot_from_json
+    robot = (robot_from_json(args.robot_json) if args.robot_json else
+             load_robot(args.robot) if args.robot else RobotParams())
+    initial = initial_from_json(args.initial_json)
     factory = make_plant_factory(s.plant, robot, initial, args.plant_config, args.rk4_step_s)
     node = CanDriveNode(factory, interface=s.interface, channel=s.channel, bitrate=s.bitrate,
                         drive_node_id=s.drive_node_id, localisation_node_id=s.localisation_node_id,
@@ -118,6 +111,9 @@ def main(argv: list[str] | None = None) -> int:
     logging.basicConfig(level=args.log_level, format="%(levelname)s %(name)s: %(message)s")
     try:
         return node_main(args)
-    except (ConfigError, LinkInitializationError) as exc:
+    except BadInputError as exc:  # a bad flag, file or setting: exit 2, as wmr-hil does
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    except WmrHilError as exc:  # the bus could not be opened, the plant failed...
+        print(f"error: {exc}", file=sys.stderr)
+        return 1

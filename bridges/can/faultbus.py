@@ -9,7 +9,7 @@ from typing import Any
 
 import can
 
-from wmr_hil.exceptions import LinkInitializationError
+from wmr_hil.exceptions import LinkConfigError, LinkInitializationError
 
 from .settings import _ERROR_CLASSES, FORBIDDEN_INTERFACES
 
@@ -158,13 +158,16 @@ class FaultInjectingBus:
 def open_bus(interface: str, channel: str, bitrate: int | None = None, **extra: Any) -> can.BusABC:
     """``can.Bus`` with our errors. The bitrate is passed only where the interface sets it."""
     if interface in FORBIDDEN_INTERFACES:
-        raise LinkInitializationError(
+        raise LinkConfigError(
             f"bus.interface: '{interface}' is not allowed (loopback only); use virtual or socketcan")
     kw: dict[str, Any] = dict(interface=interface, channel=channel, **extra)
     if bitrate and interface not in ("virtual", "socketcan"):
         kw["bitrate"] = bitrate
     try:
         return can.Bus(**kw)
+    except can.CanInterfaceNotImplementedError as exc:  # a name python-can does not know
+        raise LinkConfigError(f"bus.interface: '{interface}' is not a python-can interface here: "
+                              f"{exc}") from exc
     except Exception as exc:  # interfaces raise CanError, OSError, ValueError, ImportError...
         raise LinkInitializationError(
             f"bus: cannot open interface '{interface}' channel '{channel}': {exc}") from exc

@@ -9,7 +9,7 @@ from typing import Any
 
 import can
 
-from wmr_hil.exceptions import LinkInitializationError
+from wmr_hil.exceptions import LinkConfigError
 
 class _FrameLog:
     """Every frame, both ways, through a python-can writer chosen by suffix (.blf .asc .log)."""
@@ -19,12 +19,12 @@ class _FrameLog:
     def __init__(self, path: str | Path, channel: Any):
         p = Path(path)
         if p.suffix.lower() not in self.SUFFIXES:
-            raise LinkInitializationError(
+            raise LinkConfigError(
                 f"log_file: must end in {', '.join(self.SUFFIXES)}, got {str(path)!r}")
         try:
             self.writer = can.Logger(str(p))
         except Exception as exc:
-            raise LinkInitializationError(f"log_file: cannot open {str(path)!r}: {exc}") from exc
+            raise LinkConfigError(f"log_file: cannot open {str(path)!r}: {exc}") from exc
         if p.suffix.lower() == ".blf":
             # BLF stores a 16-bit channel number, which python-can takes from the channel
             # name's trailing digits ('test-<uuid>' may end in a huge one): number it 1

@@ -26,9 +26,10 @@ from typing import Any
 
 import can
 
-from wmr_hil.exceptions import LinkInitializationError, LinkOperationError, LinkTimeoutError
+from wmr_hil.exceptions import LinkConfigError, LinkInitializationError, LinkOperationError, LinkTimeoutError
 from wmr_hil.link import Link
 from wmr_hil.params import InitialState, RobotParams
+from wmr_hil.procs import spawn, stop as stop_child
 from wmr_hil.signals import Measurement
 
 from .busload import _load_text, profile_load
@@ -69,11 +70,11 @@ class CanLink(Link):
             link_config, mode=mode, interface=interface, channel=channel, bitrate=bitrate,
             node=node, plant=plant, **{k: v for k, v in overrides.items() if k in known})
         if not (isinstance(dt_s, (int, float)) and math.isfinite(dt_s) and dt_s > 0):
-            raise LinkInitializationError(f"dt_s: must be a finite number > 0, got {dt_s!r}")
+            raise LinkConfigError(f"dt_s: must be a finite number > 0, got {dt_s!r}")
         self.dt_s = float(dt_s)
         self.dt_ns = int(round(dt_s * 1e9))
         if not 1 <= self.dt_ns < 2 ** 32:
-            raise LinkInitializationError(f"dt_s: must be 1 ns .. 4.29 s (NodeCommand.dt_ns), got {dt_s!r}")
+            raise LinkConfigError(f"dt_s: must be 1 ns .. 4.29 s (NodeCommand.dt_ns), got {dt_s!r}")
         self.robot = robot if robot is not None else RobotParams()
         self.initial = initial if initial is not None else InitialState()
         self.plant_config = plant_config
@@ -107,8 +108,8 @@ class CanLink(Link):
         self._pon = self.profile.on_frame
         self._load = profile_load(self.profile.schedule(), 1.0 / self.dt_s, s.bitrate,
                                   s.load_warn, s.load_refuse)
-        if self._load["status"] == "refuse":
-            raise LinkInitializationError(
+        if self._load["status"] == "refuse":  # bad input: the settings cannot carry the rate
+            raise LinkConfigError(
                 f"can: the schedule does not fit the bus: {_load_text(self._load)} > "
                 f"{100 * s.load_refuse:.0f} %; lower the rate or raise bus.bitrate")
         if self._load["status"] == "warn":
@@ -135,15 +136,11 @@ class CanLink(Link):
             self._node = self.profile.make_sim(factory).start_thread()
         elif s.node == "process":
             if s.interface == "virtual":
-                raise LinkInitializationError(
+                raise LinkConfigError(
                     "link.node: 'process' cannot serve the virtual interface (it exists inside one "
                     "process only); use node='thread', or a real bus such as socketcan vcan0")
             cmd = [sys.executable, "-m", "wmr_hil.bridges.can", *self.profile.sim_command()]
-            try:
-                self._proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL,
-                                              stdout=subprocess.DEVNULL)
-            except OSError as exc:
-                raise LinkInitializationError(f"link.node: cannot start {cmd[:4]}: {exc}") from exc
+            self._proc = spawn(cmd, "link.node", stdout=subprocess.DEVNULL)  # dies with us
 
     def _check_process(self) -> None:
         """During set-up: a node process that died is an error naming its exit status."""
@@ -397,10 +394,4 @@ class CanLink(Link):
 
 
 def _stop_process(proc: subprocess.Popen, timeout_s: float = 10.0) -> None:
-    if proc.poll() is None:
-        proc.terminate()
-        try:
-            proc.wait(timeout_s)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(timeout_s)
+    stop_child(proc, grace_s=0.0, term_s=timeout_s)  # SIGTERM at once: the node's clean stop

@@ -10,7 +10,7 @@ from typing import Any, Mapping
 import can
 import cantools
 
-from wmr_hil.exceptions import LinkInitializationError
+from wmr_hil.exceptions import LinkConfigError
 
 from .settings import CYCLE_RX, CYCLE_TX, DEFAULT_DBC, NODE_OF, PLANT_FAULT_FRAMES
 
@@ -28,12 +28,12 @@ class Protocol:
         try:
             self.db = cantools.database.load_file(str(dbc))
         except Exception as exc:
-            raise LinkInitializationError(f"bus.dbc: cannot load {dbc}: {exc}") from exc
+            raise LinkConfigError(f"bus.dbc: cannot load {dbc}: {exc}") from exc
         self.node_ids = {"drive": drive_node_id, "localisation": localisation_node_id}
         needed = ("SYNC", *CYCLE_TX[:1], *CYCLE_RX, *PLANT_FAULT_FRAMES, "NodeCommand", "HeartbeatDrive")
         missing = [n for n in needed if n not in {m.name for m in self.db.messages}]
         if missing:
-            raise LinkInitializationError(f"bus.dbc: {dbc} lacks message(s) {', '.join(missing)}")
+            raise LinkConfigError(f"bus.dbc: {dbc} lacks message(s) {', '.join(missing)}")
         self.msg: dict[str, cantools.database.Message] = {n: self.db.get_message_by_name(n) for n in needed}
         self.frame_id: dict[str, int] = {}
         for n, m in self.msg.items():
@@ -43,7 +43,7 @@ class Protocol:
         dup = collections.Counter(self.frame_id.values())
         clash = sorted(n for n, f in self.frame_id.items() if dup[f] > 1)
         if clash:
-            raise LinkInitializationError(
+            raise LinkConfigError(
                 f"nodes: the node ids {self.node_ids} give frames {', '.join(clash)} the same id")
         self.name_of = {f: n for n, f in self.frame_id.items()}
         #: per message: (name, minimum, maximum) of every signal with bounds

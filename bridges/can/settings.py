@@ -4,12 +4,12 @@ and the constants both ends of the ``wmr`` protocol share."""
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
 from typing import Any
 
 from wmr_hil.exceptions import ConfigError
+from wmr_hil.inputs import check_input_file, read_toml
 from wmr_hil.resources import config_path
 
 CAN_CONFIG_DIR = config_path("can")
@@ -95,10 +95,7 @@ def load_settings(path: str | Path | None = None, **overrides: Any) -> CanSettin
     src = Path(path) if path is not None else DEFAULT_CONFIG
     problems: list[str] = []
     values: dict[str, Any] = {}
-    try:
-        raw = tomllib.loads(src.read_text(encoding="utf-8"))
-    except (OSError, tomllib.TOMLDecodeError) as exc:
-        raise ConfigError(f"cannot read CAN settings: {exc}", source=str(src)) from exc
+    raw = read_toml(src, "CAN settings")  # a file, readable, UTF-8 TOML: else ConfigError
     from .profiles import PROFILES, profile_class  # (they import this module)
     prof = overrides.get("profile") or (raw.get("link") or {}).get("profile", "wmr")
     pcls = profile_class(prof) if isinstance(prof, str) and prof in PROFILES else None
@@ -165,8 +162,10 @@ def load_settings(path: str | Path | None = None, **overrides: Any) -> CanSettin
         need(f, getattr(s, f) >= 1, "must be >= 1")
     need("counts_per_rev", s.counts_per_rev <= 32768, "must be <= 32768 (a 16-bit encoder count)")
     need("load_warn", s.load_warn <= s.load_refuse, f"must be <= link.load_refuse ({s.load_refuse})")
-    if not Path(s.dbc).is_file():
-        problems.append(f"bus.dbc: no such file {s.dbc!r}")
+    try:
+        check_input_file(s.dbc, "bus.dbc")  # a readable file (cantools judges its content)
+    except ConfigError as exc:
+        problems.append(str(exc))
     if pcls is None:
         problems.append(f"link.profile: must be one of {', '.join(PROFILES)}, got {prof!r}")
     else:

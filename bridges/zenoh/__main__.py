@@ -2,6 +2,10 @@
 
 import sys
 
-from .cli import main
+from wmr_hil.procs import die_with_parent
+
+die_with_parent()  # started by a link: end with it, in every kill order
+
+from .cli import main  # noqa: E402
 
 sys.exit(main())

@@ -9,8 +9,7 @@ import os
 import sys
 from typing import Any
 
-from wmr_hil.exceptions import ConfigError
-from wmr_hil.params import InitialState, RobotParams
+from wmr_hil.exceptions import BadInputError, WmrHilError
 
 from .node import ZenohPlantNode
 
@@ -45,19 +44,10 @@ def register_cli(subparsers: Any) -> argparse.ArgumentParser:
     return p
 
 
-def _json_arg(text: str | None, cls: type, what: str) -> Any:
-    if text is None:
-        return cls()
-    try:
-        return cls(**json.loads(text))
-    except (ValueError, TypeError) as exc:
-        raise ConfigError(f"{what}: expected a JSON object of {cls.__name__} fields, got "
-                          f"{text!r} ({exc})") from exc
-
-
 def node_main(args: argparse.Namespace) -> int:
-    robot = _json_arg(args.robot_json, RobotParams, "--robot-json")
-    initial = _json_arg(args.initial_json, InitialState, "--initial-json")
+    from wmr_hil.config import initial_from_json, robot_from_json
+    robot = robot_from_json(args.robot_json)
+    initial = initial_from_json(args.initial_json)
     connect = [] if args.no_connect else args.connect
     listen = args.listen
     if args.session_config is None and connect is None:
@@ -89,4 +79,11 @@ def main(argv: list[str] | None = None) -> int:
     add_node_arguments(p)
     p.set_defaults(func=node_main)
     args = ap.parse_args(argv)
-    return args.func(args)
+    try:
+        return args.func(args)
+    except BadInputError as exc:  # a bad flag or file: exit 2, as wmr-hil does
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except WmrHilError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1

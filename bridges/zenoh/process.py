@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import IO, Any
 
 from wmr_hil.exceptions import LinkInitializationError
+from wmr_hil.procs import spawn, stop as stop_child
 from wmr_hil.params import InitialState, RobotParams
 
 
@@ -54,7 +55,7 @@ def stderr_tail(stderr: IO[bytes] | None) -> str:
 def start_node(cmd: list[str]) -> tuple[subprocess.Popen, IO[bytes]]:
     """Start the node; returns the process and the temporary file its stderr goes to."""
     err = tempfile.TemporaryFile()
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=err, stdin=subprocess.DEVNULL)
+    proc = spawn(cmd, "zenoh plant node", stdout=subprocess.PIPE, stderr=err)  # dies with us
     return proc, err
 
 
@@ -85,14 +86,4 @@ def wait_ready(proc: subprocess.Popen, err: IO[bytes] | None, deadline: float,
 
 def stop_process(p: subprocess.Popen, grace_s: float = 2.0) -> None:
     """Wait for the node to exit (it does on STOP); terminate, then kill, if it does not."""
-    try:
-        p.wait(timeout=grace_s)
-    except subprocess.TimeoutExpired:
-        p.terminate()
-        try:
-            p.wait(timeout=grace_s)
-        except subprocess.TimeoutExpired:
-            p.kill()
-            p.wait(timeout=grace_s)
-    if p.stdout is not None and not p.stdout.closed:
-        p.stdout.close()
+    stop_child(p, grace_s=grace_s, term_s=grace_s)

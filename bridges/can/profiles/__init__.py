@@ -10,7 +10,7 @@ import importlib
 from pathlib import Path
 from typing import Any
 
-from wmr_hil.exceptions import LinkInitializationError
+from wmr_hil.exceptions import LinkConfigError, LinkInitializationError
 
 from .base import DriveProfile
 
@@ -23,7 +23,7 @@ PROFILES: dict[str, str] = {
 def profile_class(name: str) -> type[DriveProfile]:
     target = PROFILES.get(name)
     if target is None:
-        raise LinkInitializationError(
+        raise LinkConfigError(
             f"link.profile: unknown profile {name!r}; known profiles are: {', '.join(PROFILES)}")
     module, _, cls = target.partition(":")
     try:
