@@ -31,6 +31,8 @@ MAX_CONFIG_BYTES = 16 * 1024 * 1024
 MAX_NAME_CHARS = 64
 
 _UNSAFE = re.compile(r"[^A-Za-z0-9._+-]+")
+_DOTS = re.compile(r"\.{2,}")
+_RUNS = re.compile(r"_{2,}")
 
 
 # -- input files -------------------------------------------------------------------------------
@@ -131,9 +133,11 @@ def check_output_dir(path: str | os.PathLike[str], what: str) -> Path:
 
 def safe_name(name: str, what: str = "name") -> str:
     """A name from a config made safe for a file name: runs of anything but letters,
-    digits, ``. _ + -`` become ``_``, no leading dot (so no ``..``), at most
+    digits, ``. _ + -`` become ``_``, and so do ``..`` (no path separator, no parent
+    folder, no leading dot, no runs of ``_``), at most
     :data:`MAX_NAME_CHARS` characters."""
-    s = _UNSAFE.sub("_", str(name)).lstrip(".")
+    s = _UNSAFE.sub("_", str(name))
+    s = _RUNS.sub("_", _DOTS.sub("_", s)).lstrip(".")
     s = s[:MAX_NAME_CHARS].rstrip(".")
     if not s.strip("_"):
         raise BadInputError(f"{what}: {name!r} leaves nothing usable in a file name")

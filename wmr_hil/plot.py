@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .inputs import path_inside, safe_name
 from .observer import wrap_pi
 from .recording import load_recording
 
@@ -38,10 +39,12 @@ def plot_recordings(paths: list[str | Path], out_dir: str | Path, prefix: str | 
         raise ValueError("plot: no recordings given")
     if prefix is None:
         prefix = runs[0][1].get("scenario", {}).get("name", "run")
+    title = prefix
+    prefix = safe_name(prefix, "plot prefix")  # a scenario's name, made safe for a file name
     written: list[Path] = []
 
     def save(fig, name: str) -> None:
-        path = out / f"{prefix}_{name}.png"
+        path = path_inside(out, f"{prefix}_{name}.png", "plot")
         fig.tight_layout()
         fig.savefig(path, dpi=110)
         plt.close(fig)
@@ -54,7 +57,7 @@ def plot_recordings(paths: list[str | Path], out_dir: str | Path, prefix: str | 
     for label, _, c in runs:
         ax.plot(c["x_m"], c["y_m"], lw=1.1, label=label)
     ax.set_xlabel("x [m]"); ax.set_ylabel("y [m]"); ax.set_aspect("equal", adjustable="datalim")
-    ax.set_title(f"{prefix}: trajectory tracking"); ax.grid(True, alpha=0.3); ax.legend()
+    ax.set_title(f"{title}: trajectory tracking"); ax.grid(True, alpha=0.3); ax.legend()
     save(fig, "trajectory")
 
     # errors (Fig. 7, 9)
@@ -66,7 +69,7 @@ def plot_recordings(paths: list[str | Path], out_dir: str | Path, prefix: str | 
         axs[2].plot(t, np.vectorize(wrap_pi)(c["ref_theta_rad"] - c["theta_rad"]), label=label)
     for a, name in zip(axs, ("x error [m]", "y error [m]", "heading error [rad]")):
         a.set_ylabel(name); a.grid(True, alpha=0.3)
-    axs[0].legend(); axs[-1].set_xlabel("t [s]"); axs[0].set_title(f"{prefix}: tracking errors")
+    axs[0].legend(); axs[-1].set_xlabel("t [s]"); axs[0].set_title(f"{title}: tracking errors")
     save(fig, "errors")
 
     # commands (Fig. 6, 10)
@@ -77,7 +80,7 @@ def plot_recordings(paths: list[str | Path], out_dir: str | Path, prefix: str | 
     axs[0].set_ylabel("v command [m/s]"); axs[1].set_ylabel("omega command [rad/s]")
     for a in axs:
         a.grid(True, alpha=0.3)
-    axs[0].legend(); axs[-1].set_xlabel("t [s]"); axs[0].set_title(f"{prefix}: velocity commands to the inner loop")
+    axs[0].legend(); axs[-1].set_xlabel("t [s]"); axs[0].set_title(f"{title}: velocity commands to the inner loop")
     save(fig, "commands")
 
     # fault estimates (Fig. 11)
@@ -94,6 +97,6 @@ def plot_recordings(paths: list[str | Path], out_dir: str | Path, prefix: str | 
         axs[0].set_ylabel("Δv [m/s]"); axs[1].set_ylabel("Δω [rad/s]")
         for a in axs:
             a.grid(True, alpha=0.3); a.legend()
-        axs[-1].set_xlabel("t [s]"); axs[0].set_title(f"{prefix}: fault estimation")
+        axs[-1].set_xlabel("t [s]"); axs[0].set_title(f"{title}: fault estimation")
         save(fig, "fault_estimates")
     return written

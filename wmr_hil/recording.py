@@ -59,9 +59,9 @@ def _jsonable(obj: Any) -> Any:
 
 def recording_name(scenario: str, controller: str, plant: str) -> str:
     """``<scenario>_<controller>_<plant>``, each part made safe for a file name."""
-    return "_".join(safe_name(n, w) for n, w in ((scenario, "scenario name"),
-                                                 (controller, "controller name"),
-                                                 (plant, "plant name")))
+    parts = [safe_name(n, w) for n, w in ((scenario, "scenario name"),
+                                          (controller, "controller name"), (plant, "plant name"))]
+    return safe_name("_".join(parts), "recording name")  # what Recorder makes of it, too
 
 
 class Recorder:

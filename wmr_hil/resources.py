@@ -50,7 +50,10 @@ def resolve_scenario(arg: str | os.PathLike[str]) -> Path:
     """A scenario argument: a path to a file, or the name of a packaged scenario
     (``case2``, ``case2.toml``). A path that exists wins over a packaged name."""
     p = Path(arg).expanduser()
-    if p.exists():
+    try:
+        if p.exists():
+            return p
+    except OSError:  # a folder on the way that may not be entered: the loader says so
         return p
     name = p.name[:-5] if p.name.endswith(".toml") else p.name
     known = packaged_scenarios()

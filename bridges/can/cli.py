@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from wmr_hil.exceptions import BadInputError, LinkInitializationError, WmrHilError
+from wmr_hil.inputs import number
 from wmr_hil.params import InitialState, RobotParams
 
 from .node import CanDriveNode
@@ -42,20 +43,20 @@ def add_node_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--link-config", help="CAN settings file (default: configs/can/can.toml)")
     p.add_argument("--interface", help="python-can interface (default from the settings: virtual)")
     p.add_argument("--channel", help="channel, e.g. vcan0")
-    p.add_argument("--bitrate", type=int, help="bit/s (interfaces that set it)")
+    p.add_argument("--bitrate", type=number(int, ge=10_000, le=1_000_000), help="bit/s (interfaces that set it)")
     p.add_argument("--dbc", help="the protocol DBC (default: configs/can/wmr.dbc)")
-    p.add_argument("--drive-node-id", type=int, help="node id of the drive node (1..127)")
-    p.add_argument("--localisation-node-id", type=int, help="node id of the pose source (1..127)")
+    p.add_argument("--drive-node-id", type=number(int, ge=1, le=127), help="node id of the drive node (1..127)")
+    p.add_argument("--localisation-node-id", type=number(int, ge=1, le=127), help="node id of the pose source (1..127)")
     p.add_argument("--plant", choices=_CHOICES["plant"], help="what the node serves (default: fmu)")
     p.add_argument("--plant-config", help="plant mapping file for the FMU")
     p.add_argument("--robot", help="robot file (default: configs/robot.toml)")
     p.add_argument("--robot-json", help=argparse.SUPPRESS)
     p.add_argument("--initial-json", help="initial state as JSON, e.g. '{\"x_m\": 0.0}'")
-    p.add_argument("--rk4-step-s", type=float, default=1e-3, help="plant RK4 step [s]")
-    p.add_argument("--heartbeat-hz", type=float, help="heartbeat rate [Hz]")
-    p.add_argument("--counts-per-rev", type=int, help="simulated encoder counts per revolution")
-    p.add_argument("--max-wall-step-s", type=float, help="wall mode: longest plant step [s]")
-    p.add_argument("--duration", type=float, help="serve this long [s], then exit (default: until stopped)")
+    p.add_argument("--rk4-step-s", type=number(float, gt=0, le=1.0), default=1e-3, help="plant RK4 step [s]")
+    p.add_argument("--heartbeat-hz", type=number(float, gt=0, le=10_000), help="heartbeat rate [Hz]")
+    p.add_argument("--counts-per-rev", type=number(int, ge=1, le=32768), help="simulated encoder counts per revolution")
+    p.add_argument("--max-wall-step-s", type=number(float, gt=0, le=10.0), help="wall mode: longest plant step [s]")
+    p.add_argument("--duration", type=number(float, gt=0, le=1e6), help="serve this long [s], then exit (default: until stopped)")
 
 
 def register_cli(subparsers: Any) -> argparse.ArgumentParser:

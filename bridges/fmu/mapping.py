@@ -5,12 +5,12 @@ from __future__ import annotations
 
 import math
 import os
-import tomllib
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any, Mapping
 
 from wmr_hil.exceptions import ConfigError, LinkConfigError, LinkInitializationError
+from wmr_hil.inputs import read_toml
 from wmr_hil.params import InitialState, RobotParams
 from wmr_hil.resources import config_path
 from wmr_hil.signals import PLANT_CHANNELS
@@ -180,13 +180,12 @@ def load_mapping(source: str | Path | Mapping[str, Any]) -> PlantMapping:
     else:
         path = Path(source).expanduser()
         name, base = str(path), path.resolve().parent
-        try:
-            with open(path, "rb") as f:
-                data = tomllib.load(f)
-        except FileNotFoundError:
-            raise FmuMappingError(f"plant_config: mapping file {str(path)!r} not found") from None
-        except (OSError, tomllib.TOMLDecodeError) as exc:
-            raise FmuMappingError(f"not a readable TOML file: {exc}", source=name) from exc
+        if not path.exists():
+            raise FmuMappingError(f"plant_config: mapping file {str(path)!r} not found")
+        try:  # a file, readable, not empty, UTF-8, TOML (wmr_hil.inputs)
+            data = read_toml(path, "plant_config")
+        except ConfigError as exc:
+            raise FmuMappingError(exc.problems, source=exc.source) from None
     problems: list[str] = []
     for key in data:
         if key not in SECTION_KEYS:

@@ -10,6 +10,7 @@ import sys
 from typing import Any
 
 from wmr_hil.exceptions import BadInputError, WmrHilError
+from wmr_hil.inputs import number
 
 from .node import ZenohPlantNode
 
@@ -18,7 +19,7 @@ def add_node_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--plant", choices=("fmu", "reference"), default="fmu",
                    help="plant to serve (default fmu)")
     p.add_argument("--plant-config", default=None, help="plant mapping/config file for the FMU")
-    p.add_argument("--rk4-step", type=float, default=1e-3, help="max RK4 sub-step, s")
+    p.add_argument("--rk4-step", type=number(float, gt=0, le=1.0), default=1e-3, help="max RK4 sub-step, s")
     p.add_argument("--session-config", default=None,
                    help="zenoh session config (default configs/zenoh/session.json5)")
     p.add_argument("--listen", action="append", default=None, metavar="ENDPOINT",
@@ -31,7 +32,7 @@ def add_node_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--ready-stdout", action="store_true",
                    help="print one READY line on stdout once serving")
     p.add_argument("--exit-on-stop", action="store_true", help="exit after the link's STOP")
-    p.add_argument("--parent-pid", type=int, default=None,
+    p.add_argument("--parent-pid", type=number(int, ge=1), default=None,
                    help="exit when this parent process is gone")
 
 
