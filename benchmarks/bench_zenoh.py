@@ -1,122 +1,259 @@
-"""The 1 kHz loop over zenoh against a raw zenoh ping-pong between the same two processes.
+"""zenoh: the loop over a zenoh plant node against a raw ping-pong between the same two
+processes, for zenoh's default transport and for its low-latency one, in the same run.
 
-    .venv/bin/python benchmarks/bench_zenoh.py [--ticks 10000] [--plant reference|fmu]
+    .venv/bin/python benchmarks/bench_zenoh.py [--ticks 1000] [--rounds 12] [--plant fmu|reference]
+                                               [--no-shm] [--json FILE]
 
-One link, one node process (spawned by the link, loopback only). In the same run:
-  - raw: ``link.ping()``: put 35 bytes (a SYNC's size) on wmr/<robot>/diag/ping, the node's
-    callback echoes the payload untouched on .../pong, the link's callback wakes the caller.
-    Paced at 1 kHz on the same wall clock, so both sides sleep and wake as in the loop.
-  - loop: ``wmr_hil.loop.run_realtime`` at 1 kHz (case-2-like ftc run) with the link in
-    lockstep mode: each tick's ``exchange`` is a SYNC -> plant step -> STATE round trip;
-    timed around every ``exchange`` call.
-  Order: raw (half), loop, raw (other half), so drift shows up in both. A back-to-back
-  (unpaced) raw figure is printed for context: on a VM, waking an idle process costs more
-  than the transport itself.
-Prints median and p99 of both, the ratio of the medians (aim, issue 6: <= 1.3) and the
-loop's timing statistics. Numbers depend heavily on the machine (a 2-vCPU VM here).
+Two link + node-process pairs on loopback (multicast and gossip scouting off), one per
+transport, made from the project's session file (configs/zenoh/session.json5) with only
+``transport.unicast.lowlatency`` and ``transport.unicast.qos.enabled`` changed:
+  - ``qos``: zenoh's default (QoS on, the universal transport, batching on a tx thread);
+  - ``lowlatency``: ``lowlatency: true`` with QoS off (the project's default since issue 14).
+
+Each round runs, for each pair in turn (the order alternates between rounds), first 1, 2
+and 5 for both pairs, then 3 and 4 for both pairs:
+  1. raw round trip, back to back: ``link.ping()`` puts 35 bytes (a SYNC's size) on
+     ``wmr/<robot>/diag/pong``; the node's callback echoes the payload untouched; the
+     link's callback wakes the caller. No decode, no plant: the transport alone.
+  2. lockstep loop (virtual time, as ``wmr-hil compare --plant zenoh`` runs it): case 2,
+     ``ftc``, fault layer, metrics and isolation; one tick = controller + SYNC -> plant
+     step -> STATE. Per tick = the median gap between consecutive ticks.
+  3. raw round trip paced at 1 kHz (sleep to an absolute deadline, then ping): both
+     processes wake from idle as in a 1 kHz loop.
+  4. wall loop: ``run_realtime`` at 1 kHz, the same case 2 run; timed around every
+     ``exchange`` (SYNC -> STATE).
+  5. (``lowlatency`` pair, unless ``--no-shm``) raw round trip with the 35 bytes in a
+     zenoh shared-memory buffer (``zenoh.shm.ShmProvider``), back to back.
+Ratios (aims of issue 14): wall loop / paced raw <= 1.2; lockstep tick / back-to-back
+raw <= 1.2; and lowlatency / qos for every figure. Each figure is a median over
+``--ticks`` samples in one round; the table gives the best and the median over rounds,
+and each ratio is formed within a round (from figures taken one right after the other)
+before its best and median are taken. Bounded: about 2.5 s per pair and round at the
+defaults (about a minute in all, plus the two node processes' start).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import sys
+import tempfile
 import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "benchmarks"))
 
-from wmr_hil.bridges.zenoh import ZenohLink  # noqa: E402
+from benchutil import Rounds, machine_state, median, pct  # noqa: E402
+
+from wmr_hil.bridges.zenoh import ZenohLink, session_config  # noqa: E402
 from wmr_hil.clock import WallClock  # noqa: E402
-from wmr_hil.controllers import Controller, ControllerSpec  # noqa: E402
-from wmr_hil.loop import run_realtime  # noqa: E402
-from wmr_hil.metrics import MetricsAccumulator  # noqa: E402
-from wmr_hil.schedule import Schedule  # noqa: E402
-from wmr_hil.schedule import ScheduledChannel as SC  # noqa: E402
-from wmr_hil.trajectories import Circle  # noqa: E402
+from wmr_hil.config import load_scenario  # noqa: E402
+from wmr_hil.controllers import Controller  # noqa: E402
+from wmr_hil.isolation import Isolator  # noqa: E402
+from wmr_hil.loop import run_lockstep, run_realtime  # noqa: E402
+from wmr_hil.resources import resolve_scenario  # noqa: E402
+from wmr_hil.runner import build_metrics  # noqa: E402
+
+DT = 1e-3
+PERIOD_NS = 1_000_000
+MAX_TICKS = 20_000
 
 
-def pct(xs: list[int], q: float) -> float:
-    xs = sorted(xs)
-    return xs[min(len(xs) - 1, int(q * len(xs)))] / 1e3
+def transport_file(folder: Path, name: str, lowlatency: bool) -> Path:
+    """The project's session file with only the transport choice changed."""
+    cfg = session_config()
+    cfg.insert_json5("transport/unicast/lowlatency", json.dumps(lowlatency))
+    cfg.insert_json5("transport/unicast/qos/enabled", json.dumps(not lowlatency))
+    path = folder / f"{name}.json5"
+    path.write_text(str(cfg), encoding="utf-8")
+    return path
 
 
-def raw_pingpong(link: ZenohLink, n: int, clock: WallClock, period_ns: int) -> list[int]:
-    out: list[int] = []
+class Pair:
+    """One link and its node process; kept open across runs (the loop's shutdown is
+    deferred to :meth:`close`)."""
+
+    def __init__(self, name: str, path: Path, plant: str):
+        self.name = name
+        self.link = ZenohLink(dt_s=DT, mode="lockstep", node="process", plant=plant,
+                              session_config=path, robot_id=name, connect_timeout_s=30.0)
+        self._close = self.link._shutdown
+        self.link._shutdown = lambda: None  # type: ignore[method-assign]
+
+    def reopen(self) -> ZenohLink:
+        self.link._is_shutdown = False
+        return self.link
+
+    def close(self) -> None:
+        self._close()
+
+
+def raw(link: ZenohLink, n: int, paced: bool, payload_fn=None) -> list[int]:
+    out = []
     ns = time.perf_counter_ns
+    clock = WallClock()
     deadline = clock.now_ns()
-    for _ in range(n):
-        deadline += period_ns
-        clock.sleep_until(deadline)
-        t0 = ns()
-        link.ping()
-        out.append(ns() - t0)
+    ping = link.ping
+    try:
+        for _ in range(n):
+            if paced:
+                deadline += PERIOD_NS
+                clock.sleep_until(deadline)
+            p = payload_fn() if payload_fn is not None else bytes(35)
+            t0 = ns()
+            ping(p)
+            out.append(ns() - t0)
+    finally:
+        clock.restore()
     return out
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--ticks", type=int, default=10000, help="loop ticks and raw pings (default 10000)")
-    ap.add_argument("--plant", choices=("reference", "fmu"), default="reference")
-    args = ap.parse_args(argv)
-    if args.ticks < 10:
-        ap.error(f"--ticks: must be >= 10, got {args.ticks}")
-    dt = 1e-3
-    period = int(dt * 1e9)
-    n = args.ticks
-    g = dict(kp_v=150, ki_v=0.01, kd_v=0.001, kp_omega=50, ki_omega=0.1, kd_omega=0.001)
-    spec = ControllerSpec("ftc", True, True, 5, 5, 0.2, g, v_max_mps=3, omega_max_radps=3)
-    sched = Schedule([SC("v_loss_frac", "sinusoid", start_s=3, amplitude=0.25, omega_radps=1.0),
-                      SC("omega_loss_frac", "step", start_s=3, value=0.3)])
+def case2_parts(sc):
+    spec = sc.controller("ftc")
+    ctrl = Controller(spec, sc.trajectory, sc.dt_s)
+    cfg = sc.isolation
+    iso = Isolator(spec.model, sc.eval_start_s, cfg.wheel_threshold_radps,
+                   cfg.torque_threshold_nm, cfg.hold_s, cfg.ratio, cfg.torque_rel_threshold)
+    return ctrl, iso, build_metrics(sc)
 
-    link = ZenohLink(dt_s=dt, mode="lockstep", node="process", plant=args.plant)
-    clock = WallClock()
+
+def lockstep_ticks(pair: Pair, sc, n: int) -> list[int]:
+    stamps: list[int] = []
+    ns = time.perf_counter_ns
+    ctrl, iso, met = case2_parts(sc)
+    res = run_lockstep(pair.reopen(), ctrl, sc.faults, sc.dt_s, n * sc.dt_s, met, isolator=iso,
+                       on_tick=lambda k, t: stamps.append(ns()))
+    assert res.completed, res.stop_reason
+    return [b - a for a, b in zip(stamps, stamps[1:])]
+
+
+def wall_exchanges(pair: Pair, sc, n: int) -> tuple[list[int], dict]:
+    link = pair.reopen()
     rtt: list[int] = []
-    inner_exchange = link.exchange
-    inner_shutdown = link._shutdown
+    inner = link.exchange
+    ns = time.perf_counter_ns
 
-    def timed_exchange(tl: float, tr: float, h: float):
-        t0 = time.perf_counter_ns()
-        m = inner_exchange(tl, tr, h)
-        rtt.append(time.perf_counter_ns() - t0)
+    def timed(tl: float, tr: float, h: float):
+        t0 = ns()
+        m = inner(tl, tr, h)
+        rtt.append(ns() - t0)
         return m
 
-    link.exchange = timed_exchange  # type: ignore[method-assign]
-    # the loop shuts its link down at the end; keep the session and node for the second
-    # raw half (same two processes), release them afterwards
-    link._shutdown = lambda: None  # type: ignore[method-assign]
+    link.exchange = timed  # type: ignore[method-assign]
     try:
-        for _ in range(200):  # warm-up
-            link.ping()
-        b2b = []
-        for _ in range(min(n, 2000)):
-            t0 = time.perf_counter_ns()
-            link.ping()
-            b2b.append(time.perf_counter_ns() - t0)
-        raw = raw_pingpong(link, n // 2, clock, period)
-        res = run_realtime(link, Controller(spec, Circle(), dt), sched, dt, n * dt,
-                           MetricsAccumulator(1.0, n * dt, 3.0), clock=WallClock(),
-                           handle_signals=True, watchdog_timeout_s=1.0)
-        raw += raw_pingpong(link, n - n // 2, clock, period)
+        ctrl, iso, met = case2_parts(sc)
+        res = run_realtime(link, ctrl, sc.faults, sc.dt_s, n * sc.dt_s, met, isolator=iso,
+                           clock=WallClock(), handle_signals=False, watchdog_timeout_s=1.0)
     finally:
-        inner_shutdown()
-        clock.restore()
+        del link.exchange
+    assert res.completed, res.stop_reason
+    return rtt, res.timing or {}
 
-    rm, r99 = pct(raw, 0.5), pct(raw, 0.99)
-    lm, l99 = pct(rtt, 0.5), pct(rtt, 0.99)
-    tm = res.timing or {}
-    print(f"zenoh over loopback, 2 processes, {n} samples each, plant={args.plant}")
-    print(f"{'':34s} {'median us':>10s} {'p99 us':>10s}")
-    print(f"{'raw ping-pong, back to back':34s} {pct(b2b, 0.5):10.1f} {pct(b2b, 0.99):10.1f}")
-    print(f"{'raw ping-pong (35 B, 1 kHz)':34s} {rm:10.1f} {r99:10.1f}")
-    print(f"{'loop exchange (SYNC->STATE)':34s} {lm:10.1f} {l99:10.1f}")
-    print(f"ratio loop/raw at the median: {lm / rm:.2f} (aim <= 1.3)")
-    print(f"loop: completed={res.completed} ticks={res.ticks} "
-          f"missed={tm.get('missed_deadlines')} lateness p50/p99 = "
-          f"{tm.get('lateness_us', {}).get('p50')}/{tm.get('lateness_us', {}).get('p99')} us, "
-          f"compute p50/p99 = {tm.get('compute_us', {}).get('p50')}/"
-          f"{tm.get('compute_us', {}).get('p99')} us")
-    print(f"link: {link.stats()}")
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--ticks", type=int, default=1000,
+                    help=f"samples per figure and round (default 1000, at most {MAX_TICKS})")
+    ap.add_argument("--rounds", type=int, default=12, help="rounds (default 12, at most 40)")
+    ap.add_argument("--plant", choices=("fmu", "reference"), default="fmu",
+                    help="the plant the node serves (default fmu, as compare --plant zenoh)")
+    ap.add_argument("--no-shm", action="store_true", help="skip the shared-memory round trip")
+    ap.add_argument("--json", help="write every per-round figure to this file")
+    args = ap.parse_args(argv)
+    if not 100 <= args.ticks <= MAX_TICKS:
+        ap.error(f"--ticks: must be within 100..{MAX_TICKS}, got {args.ticks}")
+    if not 1 <= args.rounds <= 40:
+        ap.error(f"--rounds: must be within 1..40, got {args.rounds}")
+    n = args.ticks
+    sc = load_scenario(resolve_scenario("case2"))
+    print(machine_state("before: "))
+    rounds = Rounds()
+    extra: dict[str, list] = {"missed": [], "wall_p99_us": {}}
+    with tempfile.TemporaryDirectory() as tmp:
+        pairs = [Pair(name, transport_file(Path(tmp), name, ll), args.plant)
+                 for name, ll in (("qos", False), ("lowlatency", True))]
+        provider = None
+        if not args.no_shm:
+            try:
+                import zenoh.shm as zshm
+                provider = zshm.ShmProvider.default_backend(1 << 20)
+            except Exception as exc:  # noqa: BLE001 - report, measure the rest
+                print(f"shared memory: not available ({type(exc).__name__}: {exc})")
+        zero = bytes(35)
+
+        def shm_payload():
+            buf = provider.alloc(35)
+            buf[0:35] = zero
+            return buf
+
+        try:
+            for p in pairs:  # warm-up: both nodes built their plant once, caches primed
+                raw(p.link, 300, paced=False)
+                lockstep_ticks(p, sc, 300)
+            for r in range(args.rounds):
+                order = pairs if r % 2 == 0 else pairs[::-1]
+                # group A (short, back to back), then group B (paced, 1 kHz): each pair's
+                # two figures of a ratio are taken one right after the other, and the two
+                # transports one right after the other
+                for p in order:
+                    k = p.name
+                    rounds.add(f"{k}.raw_b2b", median(raw(p.link, n, paced=False)) / 1e3)
+                    rounds.add(f"{k}.lockstep_tick", median(lockstep_ticks(p, sc, n)) / 1e3)
+                    if provider is not None and k == "lowlatency":
+                        rounds.add(f"{k}.raw_b2b_shm",
+                                   median(raw(p.link, n, paced=False, payload_fn=shm_payload)) / 1e3)
+                for p in order:
+                    k = p.name
+                    rounds.add(f"{k}.raw_paced", median(raw(p.link, n, paced=True)) / 1e3)
+                    rtt, tm = wall_exchanges(p, sc, n)
+                    rounds.add(f"{k}.wall_exchange", median(rtt) / 1e3)
+                    extra["wall_p99_us"].setdefault(k, []).append(pct(rtt, 0.99) / 1e3)
+                    extra["missed"].append((k, tm.get("missed_deadlines")))
+                d = rounds.data
+                for p in pairs:
+                    k = p.name
+                    rounds.add(f"{k}.ratio_wall", d[f"{k}.wall_exchange"][-1] / d[f"{k}.raw_paced"][-1])
+                    rounds.add(f"{k}.ratio_lockstep",
+                               d[f"{k}.lockstep_tick"][-1] / d[f"{k}.raw_b2b"][-1])
+                print(f"round {r + 1}/{args.rounds} done ({machine_state()})", flush=True)
+        finally:
+            for p in pairs:
+                p.close()
+    d = rounds.data
+    for fig in ("raw_b2b", "lockstep_tick", "raw_paced", "wall_exchange"):
+        d[f"ll_over_qos.{fig}"] = [a / b for a, b in zip(d[f"lowlatency.{fig}"], d[f"qos.{fig}"])]
+    print(f"\nzenoh over loopback, node process serving plant={args.plant}, case 2 ftc; "
+          f"{n} samples per figure per round; median per round, then best / median of rounds")
+    for k in ("qos", "lowlatency"):
+        print(f"\n[{k}]")
+        rows = [(f"{k}.raw_b2b", "raw round trip, back to back"),
+                (f"{k}.lockstep_tick", "lockstep loop, per tick"),
+                (f"{k}.raw_paced", "raw round trip, paced at 1 kHz"),
+                (f"{k}.wall_exchange", "wall loop (1 kHz), per exchange"),
+                (f"{k}.raw_b2b_shm", "raw round trip, shared memory, b2b")]
+        rounds.table(rows, "us")
+        print(f"  wall exchange p99 per round: "
+              f"{', '.join(f'{x:.0f}' for x in extra['wall_p99_us'][k])} us")
+    print("\nratios (best / median of the per-round ratios)")
+    rounds.table([("lowlatency.ratio_wall", "lowlatency: wall loop / paced raw (aim <= 1.2)"),
+                  ("lowlatency.ratio_lockstep", "lowlatency: lockstep tick / b2b raw (aim <= 1.2)"),
+                  ("qos.ratio_wall", "qos: wall loop / paced raw"),
+                  ("qos.ratio_lockstep", "qos: lockstep tick / b2b raw"),
+                  ("ll_over_qos.raw_b2b", "lowlatency / qos, raw b2b"),
+                  ("ll_over_qos.lockstep_tick", "lowlatency / qos, lockstep tick"),
+                  ("ll_over_qos.raw_paced", "lowlatency / qos, raw paced"),
+                  ("ll_over_qos.wall_exchange", "lowlatency / qos, wall exchange")], "x")
+    if "lowlatency.raw_b2b_shm" in d:
+        shm = [a / b for a, b in zip(d["lowlatency.raw_b2b_shm"], d["lowlatency.raw_b2b"])]
+        print(f"shared memory / plain bytes, raw b2b on lowlatency: best {min(shm):.2f}, "
+              f"median {median(shm):.2f}")
+    print(f"wall loops' missed deadlines per run: {extra['missed']}")
+    print(machine_state("after:  "))
+    if args.json:
+        Path(args.json).write_text(json.dumps({"rounds": d, **extra}, indent=1))
     return 0
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 import struct
 import tomllib
@@ -12,7 +13,8 @@ import pytest
 zenoh = pytest.importorskip("zenoh")
 
 from bridges import zenoh as zb  # noqa: E402
-from wmr_hil.exceptions import ConfigError, LinkInitializationError  # noqa: E402
+from bridges.zenoh import wire  # noqa: E402
+from wmr_hil.exceptions import ConfigError, LinkConfigError, LinkInitializationError  # noqa: E402
 from wmr_hil.signals import PLANT_CHANNELS, Measurement  # noqa: E402
 
 pytestmark = pytest.mark.zenoh
@@ -93,6 +95,40 @@ def test_default_session_config_is_loopback_without_scouting():
     file_cfg = zb.session_config()
     assert zb._endpoints(file_cfg, "listen") == ["tcp/127.0.0.1:7447"]
     assert zb._endpoints(file_cfg, "connect") == ["tcp/127.0.0.1:7447"]
+
+
+def test_default_transport_is_low_latency_without_qos():
+    uni = json.loads(zb.session_config().get_json("transport/unicast"))
+    assert uni["lowlatency"] is True and uni["qos"]["enabled"] is False
+
+
+def test_low_latency_with_qos_is_refused_naming_both_fields(tmp_path):
+    p = tmp_path / "s.json5"
+    p.write_text('{mode: "peer", transport: {unicast: {lowlatency: true, qos: {enabled: true}}}}')
+    with pytest.raises(LinkConfigError) as ei:
+        zb.session_config(p, listen=["tcp/127.0.0.1:0"], connect=[])
+    msg = str(ei.value)
+    assert str(p) in msg and "transport.unicast.lowlatency" in msg and "qos.enabled" in msg
+
+
+@pytest.mark.parametrize("k", [0, 1, 2, 3, 4])
+def test_sync_with_k_plant_inputs_roundtrips_and_equals_item_by_item(k):
+    faults = [(n, 0.1 * (i + 1)) for i, n in enumerate(zb.CHANNEL_IDS)][:k]
+    buf = zb.encode_sync(11, 1e-3, 0.5, -0.5, faults)
+    by_item = zb._SYNC.pack(1, zb.T_SYNC, 11, 1e-3, 0.5, -0.5, k) + b"".join(
+        zb._ITEM.pack(zb.CHANNEL_IDS[n], v) for n, v in faults)
+    assert buf == by_item
+    assert zb.decode(buf) == (zb.T_SYNC, 11, (1e-3, 0.5, -0.5, faults))
+
+
+def test_state_fast_path_agrees_with_decode():
+    m = Measurement(0.002, 1.0, -2.0, 0.5, 0.25, -0.125, 3.0, 4.0)
+    buf = zb.encode_state(2**33 + 1, m)
+    assert wire.state_seq(buf) == 2**33 + 1 and wire.state_measurement(buf) == m
+    assert zb.decode(buf) == (zb.T_STATE, 2**33 + 1, m)
+    for other in (zb.encode_sync(1, 1e-3, 0, 0), zb.encode_error(1, "x"), buf[:-1],
+                  b"\x02" + buf[1:], zb.encode_stop(3)):
+        assert wire.state_seq(other) == -1
 
 
 def test_scouting_is_forced_off_and_default_refuses_non_loopback(tmp_path):

@@ -30,9 +30,9 @@ from wmr_hil.signals import Measurement
 from .node import ZenohPlantNode
 from .process import node_command, start_node, stop_process, wait_ready
 from .session import _endpoints, free_port, loopback_endpoint, open_session, session_config
-from .wire import (_CMD, _STATE, _STATE_HEAD, _SYNC, MODE_IDS, PROTOCOL_VERSION, T_CMD, T_ERROR,
-                   T_STATE, T_SYNC, Keys, MalformedPayload, decode, encode_cmd, encode_start,
-                   encode_stop, encode_sync)
+from .wire import (MODE_IDS, PROTOCOL_VERSION, T_ERROR, T_STATE, Keys, MalformedPayload, decode,
+                   encode_cmd, encode_start, encode_stop, encode_sync, state_measurement,
+                   state_seq)
 
 
 class ZenohLink(Link):
@@ -210,8 +210,19 @@ class ZenohLink(Link):
 
     # the seam --------------------------------------------------------------------
     def _on_state(self, sample: zenoh.Sample) -> None:
-        """Lockstep: a STATE (or ERROR) answering the SYNC we wait for."""
+        """Lockstep: a STATE (or ERROR) answering the SYNC we wait for. Runs on zenoh's
+        receive thread: the expected STATE is handed over as bytes (decoded by the waiting
+        thread), so this thread holds the interpreter as briefly as it can."""
         buf = sample.payload.to_bytes()
+        exp = self._expect
+        if exp >= 0 and state_seq(buf) == exp:
+            self._reply = buf
+            self._expect = -1
+            try:
+                self._ready.release()
+            except RuntimeError:
+                pass
+            return
         try:
             typ, seq, body = decode(buf)
         except MalformedPayload:
@@ -247,7 +258,9 @@ class ZenohLink(Link):
         self._reply = None
         self.rx_count += 1
         self.rx_monotonic_ns = time.monotonic_ns()
-        if isinstance(r, Exception):
+        if r.__class__ is bytes:
+            r = state_measurement(r)
+        elif isinstance(r, Exception):
             raise r
         self._last_rx_seq = seq
         return r
@@ -288,11 +301,12 @@ class ZenohLink(Link):
         if self.time_mode == "lockstep":
             self._ready.acquire(blocking=False)  # clear a reply that came after a timeout
             self._expect = seq
-            if self._pending:
-                payload = encode_sync(seq, dt_s, tau_left_nm, tau_right_nm, list(self._pending.items()))
-                self._pending.clear()
+            pending = self._pending
+            if pending:
+                payload = encode_sync(seq, dt_s, tau_left_nm, tau_right_nm, list(pending.items()))
+                pending.clear()
             else:
-                payload = _SYNC.pack(PROTOCOL_VERSION, T_SYNC, seq, dt_s, tau_left_nm, tau_right_nm, 0)
+                payload = encode_sync(seq, dt_s, tau_left_nm, tau_right_nm)
             self._pub_sync.put(payload)
             self.tx_count += 1
             r = self._await_reply(seq, "SYNC", self.exchange_timeout_s,
@@ -303,7 +317,7 @@ class ZenohLink(Link):
             self._pub_cmd.put(encode_cmd(seq, tau_left_nm, tau_right_nm, list(self._pending.items())))
             self._pending.clear()
         else:
-            self._pub_cmd.put(_CMD.pack(PROTOCOL_VERSION, T_CMD, seq, tau_left_nm, tau_right_nm))
+            self._pub_cmd.put(encode_cmd(seq, tau_left_nm, tau_right_nm))
         self.tx_count += 1
         self._last_cmd_sent = seq
         self._drain()
@@ -319,8 +333,8 @@ class ZenohLink(Link):
             if smp is None:
                 break
             buf = smp.payload.to_bytes()
-            if len(buf) == 74 and buf[:2] == _STATE_HEAD:
-                seq = int.from_bytes(buf[2:10], "little")
+            seq = state_seq(buf)
+            if seq >= 0:
                 m = None
             else:
                 try:
@@ -344,8 +358,7 @@ class ZenohLink(Link):
             self.rx_count += 1
         if latest is not None:
             self._last_rx_seq = last
-            self._meas = (Measurement(*_STATE.unpack(latest)[3:])
-                          if isinstance(latest, bytes) else latest)
+            self._meas = state_measurement(latest) if isinstance(latest, bytes) else latest
             self.rx_monotonic_ns = time.monotonic_ns()
 
     def set_plant_input(self, channel: str, value: float) -> None:
@@ -354,6 +367,15 @@ class ZenohLink(Link):
         # rides in the next SYNC (lockstep) or CMD (wall): ordered with the step it is for,
         # one message per tick. wmr/<robot>/plant/faults is for other injectors.
         self._pending[channel] = float(value)
+
+    def plant_input_setter(self, channel: str):
+        if channel not in self.plant_channels:
+            super().set_plant_input(channel, 0.0)  # raises UnsupportedChannelError
+        pending = self._pending
+
+        def setter(value: float) -> None:
+            pending[channel] = float(value)
+        return setter
 
     def command_zero(self) -> None:
         if self.session is None or self.session.is_closed():

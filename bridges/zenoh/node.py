@@ -190,6 +190,9 @@ class ZenohPlantNode:
             self._plant = make_plant(self.plant_kind, self.robot, self.initial,
                                      self.plant_config, self.rk4_step_s)
             m = self._plant.start()
+            # per-channel setters resolved once (a SYNC carries the channels every tick)
+            self._setters = {c: self._plant.plant_input_setter(c)
+                             for c in self._plant.plant_channels}
         except Exception as exc:  # reported to the link, which raises it
             self.stats["plant_errors"] += 1
             self._pub_state.put(encode_error(seq, f"plant start failed: {exc}"))
@@ -229,8 +232,14 @@ class ZenohPlantNode:
         st["sync"] += 1
         self._last_sync_seq = seq
         try:
-            for ch, val in faults:
-                self._plant.set_plant_input(ch, val)
+            if faults:
+                setters = self._setters
+                for ch, val in faults:
+                    f = setters.get(ch)
+                    if f is None:  # not the plant's: it raises with its own message
+                        self._plant.set_plant_input(ch, val)
+                    else:
+                        f(val)
             m = self._plant.exchange(tl, tr, dt)
         except Exception as exc:
             st["plant_errors"] += 1

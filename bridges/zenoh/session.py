@@ -13,7 +13,7 @@ from pathlib import Path
 
 import zenoh
 
-from wmr_hil.exceptions import LinkInitializationError
+from wmr_hil.exceptions import LinkConfigError, LinkInitializationError
 from wmr_hil.resources import config_path
 
 DEFAULT_SESSION_CONFIG = config_path("zenoh", "session.json5")
@@ -63,6 +63,12 @@ def session_config(path: str | Path | None = None, *, listen: list[str] | None =
             cfg.insert_json5("connect/exit_on_failure", "true")
     except zenoh.ZError as exc:
         raise LinkInitializationError(f"zenoh.session_config '{p}': {exc}") from exc
+    unicast = json.loads(cfg.get_json("transport/unicast"))
+    if unicast.get("lowlatency") and (unicast.get("qos") or {}).get("enabled"):
+        raise LinkConfigError(
+            f"zenoh.session_config '{p}': transport.unicast.lowlatency = true needs "
+            f"transport.unicast.qos.enabled = false (zenoh's low-latency transport has no "
+            f"QoS), got qos.enabled = true")
     if require_loopback:
         eps = list(_endpoints(cfg, "listen")) + list(_endpoints(cfg, "connect"))
         bad = [e for e in eps if not _is_loopback(e)]

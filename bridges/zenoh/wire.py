@@ -68,7 +68,7 @@ _CMD = struct.Struct("<BBQdd")              # tau_left_nm, tau_right_nm [, n_inp
 _STATE = struct.Struct("<BBQ8d")            # the 8 Measurement fields, in their order
 _FAULTS = struct.Struct("<BBQB")            # n_inputs u8
 _ITEM = struct.Struct("<Bd")                # channel id u8, value f64
-_STATE_HEAD = bytes((PROTOCOL_VERSION, T_STATE))
+_STATE_BODY = struct.Struct("<8d")         # a STATE after its header
 
 
 class MalformedPayload(ValueError):
@@ -86,6 +86,26 @@ def _items(faults: Iterable[tuple[str, float]]) -> bytes:
     return bytes(out)
 
 
+#: SYNC with k plant inputs, and k items alone, as one struct each (built on first use):
+#: one pack/unpack call per message on the hot path instead of one per item.
+_SYNC_K: dict[int, struct.Struct] = {0: _SYNC}
+_ITEMS_K: dict[int, struct.Struct] = {}
+
+
+def _sync_struct(k: int) -> struct.Struct:
+    st = _SYNC_K.get(k)
+    if st is None:
+        st = _SYNC_K[k] = struct.Struct(_SYNC.format + "Bd" * k)
+    return st
+
+
+def _items_struct(k: int) -> struct.Struct:
+    st = _ITEMS_K.get(k)
+    if st is None:
+        st = _ITEMS_K[k] = struct.Struct("<" + "Bd" * k)
+    return st
+
+
 def encode_start(seq: int, mode: str, dt_s: float) -> bytes:
     return _START.pack(PROTOCOL_VERSION, T_START, seq, MODE_IDS[mode], dt_s)
 
@@ -94,7 +114,19 @@ def encode_sync(seq: int, dt_s: float, tau_l: float, tau_r: float,
                 faults: list[tuple[str, float]] | tuple = ()) -> bytes:
     if not faults:
         return _SYNC.pack(PROTOCOL_VERSION, T_SYNC, seq, dt_s, tau_l, tau_r, 0)
-    return _SYNC.pack(PROTOCOL_VERSION, T_SYNC, seq, dt_s, tau_l, tau_r, len(faults)) + _items(faults)
+    flat = []
+    for ch, val in faults:
+        cid = CHANNEL_IDS.get(ch)
+        if cid is None:
+            raise UnsupportedChannelError(f"zenoh: plant channel '{ch}' has no wire id; "
+                                          f"known: {', '.join(CHANNEL_IDS)}")
+        flat += (cid, val)
+    try:
+        return _sync_struct(len(faults)).pack(PROTOCOL_VERSION, T_SYNC, seq, dt_s, tau_l, tau_r,
+                                              len(faults), *flat)
+    except struct.error as exc:
+        raise UnsupportedChannelError(f"zenoh: plant inputs {list(faults)!r} are not numbers: "
+                                      f"{exc}") from exc
 
 
 def encode_cmd(seq: int, tau_l: float, tau_r: float,
@@ -124,14 +156,30 @@ def encode_error(seq: int, message: str) -> bytes:
 def _decode_items(buf: bytes, off: int, n: int) -> list[tuple[str, float]]:
     if len(buf) != off + n * _ITEM.size:
         raise MalformedPayload(f"{n} plant inputs need {off + n * _ITEM.size} bytes, got {len(buf)}")
+    if not n:
+        return []
+    flat = _items_struct(n).unpack_from(buf, off)
+    names = CHANNEL_NAMES
     out = []
-    for i in range(n):
-        cid, val = _ITEM.unpack_from(buf, off + i * _ITEM.size)
-        name = CHANNEL_NAMES.get(cid)
+    for i in range(0, 2 * n, 2):
+        name = names.get(flat[i])
         if name is None:
-            raise MalformedPayload(f"unknown plant channel id {cid}")
-        out.append((name, val))
+            raise MalformedPayload(f"unknown plant channel id {flat[i]}")
+        out.append((name, flat[i + 1]))
     return out
+
+
+def state_seq(buf: bytes) -> int:
+    """The sequence number of a well-formed STATE, or -1 for any other payload (the
+    links' hot path; anything else goes through :func:`decode`)."""
+    if len(buf) == _STATE.size and buf[0] == PROTOCOL_VERSION and buf[1] == T_STATE:
+        return int.from_bytes(buf[2:10], "little")
+    return -1
+
+
+def state_measurement(buf: bytes) -> Measurement:
+    """The Measurement of a STATE that :func:`state_seq` accepted."""
+    return Measurement._make(_STATE_BODY.unpack_from(buf, _HDR.size))
 
 
 def decode(buf: bytes) -> tuple[int, int, Any]:
