@@ -404,6 +404,11 @@ def load_scenario(path: str | Path, robot_path: str | Path | None = None,
     """
     p = Path(path)
     raw = read_toml(p, "scenario")
+    return scenario_from_data(raw, p, robot_path, controllers_path)
+
+
+def scenario_problems(raw: dict[str, Any]) -> tuple[ScenarioModel | None, list[str]]:
+    """Validate raw scenario data (a parsed TOML table): the model and every problem."""
     problems: list[str] = []
     model = None
     try:
@@ -429,6 +434,15 @@ def load_scenario(path: str | Path, robot_path: str | Path | None = None,
             model.trajectory.build().sample(0.0)
         except (TypeError, ValueError) as exc:
             problems.append(f"trajectory: {exc}")
+    return model, problems
+
+
+def scenario_from_data(raw: dict[str, Any], path: str | Path, robot_path: str | Path | None = None,
+                       controllers_path: str | Path | None = None) -> Scenario:
+    """A scenario from raw data (as :func:`load_scenario` reads it from ``path``); the
+    robot and controllers files are found relative to ``path`` as there."""
+    p = Path(path)
+    model, problems = scenario_problems(raw)
     if problems:
         raise ConfigError(problems, source=p.name)
 

@@ -5,14 +5,14 @@ from __future__ import annotations
 import contextlib
 import datetime as _dt
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 from . import __version__
 from .config import Scenario
 from .controllers import CONTROLLER_NAMES, Controller
 from .exceptions import WmrHilError
 from .faults import FaultLayer
-from .link import make_link
+from .link import Link, make_link
 from .clock import WallClock
 from .loop import RunResult, run_loop
 from .metrics import MetricsAccumulator
@@ -29,9 +29,13 @@ def build_metrics(sc: Scenario) -> MetricsAccumulator:
 def run_scenario(sc: Scenario, controller: str = "ftc", plant: str = "reference",
                  plant_options: dict[str, Any] | None = None, record_dir: str | Path | None = None,
                  duration_s: float | None = None, realtime: bool = False,
-                 clock: Any = None, **loop_options: Any) -> RunResult:
+                 clock: Any = None, link_factory: Callable[..., Link] = make_link,
+                 **loop_options: Any) -> RunResult:
     """Run one controller on one plant link: virtual time, or the wall clock with
     ``realtime`` (a :class:`~wmr_hil.clock.WallClock` unless ``clock`` is given).
+
+    ``link_factory(plant, **kwargs)`` makes the link (default :func:`~wmr_hil.link.make_link`;
+    a caller that keeps plant instances between runs passes its own).
 
     ``stop`` (in ``loop_options``): the command's StopSignals; a signal while the link is
     being set up raises RunStopped at once, during the run it stops the loop safely."""
@@ -40,7 +44,7 @@ def run_scenario(sc: Scenario, controller: str = "ftc", plant: str = "reference"
     try:
         with stop.interruptible() if stop is not None else contextlib.nullcontext():
             built = _set_up(sc, controller, plant, plant_options, record_dir, duration_s,
-                            realtime, clock, loop_options)
+                            realtime, clock, loop_options, link_factory)
     except BaseException as exc:
         if built is not None:  # stopped between the set-up and the loop
             _release(built[0], built[2], exc)
@@ -61,7 +65,7 @@ def run_scenario(sc: Scenario, controller: str = "ftc", plant: str = "reference"
 
 def _set_up(sc: Scenario, controller: str, plant: str, plant_options: dict[str, Any] | None,
             record_dir: str | Path | None, duration_s: float | None, realtime: bool,
-            clock: Any, loop_options: dict[str, Any]):
+            clock: Any, loop_options: dict[str, Any], link_factory: Callable[..., Link] = make_link):
     spec = sc.controller(controller)
     duration = sc.duration_s if duration_s is None else duration_s
     opts = dict(plant_options or {})
@@ -78,8 +82,8 @@ def _set_up(sc: Scenario, controller: str, plant: str, plant_options: dict[str, 
         iso = Isolator(spec.model, sc.eval_start_s, cfg.wheel_threshold_radps,
                        cfg.torque_threshold_nm, cfg.hold_s, cfg.ratio, cfg.torque_rel_threshold)
     loop_options.setdefault("isolator", iso)
-    link = make_link(plant, robot=sc.robot, initial=sc.initial, dt_s=sc.dt_s,
-                     rk4_step_s=sc.rk4_step_s, **opts)
+    link = link_factory(plant, robot=sc.robot, initial=sc.initial, dt_s=sc.dt_s,
+                        rk4_step_s=sc.rk4_step_s, **opts)
     try:  # the scenario realised on this plant (native, emulated, or refused: exit 2)
         layer = FaultLayer(link, sc.faults, sc.dt_s, spec.model, scenario=sc.name)
     except BaseException as exc:
