@@ -35,10 +35,15 @@ class FmuLink(FmuExchange, Link):
 
     name = "fmu"
     time_mode = "lockstep"
+    #: one instance can serve run after run (``keep_instance``, :meth:`rearm`)
+    reusable = True
 
     def __init__(self, robot: RobotParams | None = None, initial: InitialState | None = None,
                  plant_config: str | Path | Mapping[str, Any] | None = None,
-                 rk4_step_s: float = 1e-3, **_ignored: object):
+                 rk4_step_s: float = 1e-3, keep_instance: bool = False, **_ignored: object):
+        #: shutdown() terminates the instance but keeps it (and the extracted binary) for
+        #: :meth:`rearm`; :meth:`close` frees it
+        self.keep_instance = keep_instance
         self.robot = robot if robot is not None else RobotParams()
         self.initial = initial if initial is not None else InitialState()
         self.settings = LinkSettings(rk4_step_s=rk4_step_s)
@@ -259,6 +264,38 @@ class FmuLink(FmuExchange, Link):
             log.warning("%s", exc)
 
     def _shutdown(self) -> None:
+        if not (self.keep_instance and self._component is not None and not self._failed):
+            self._release()
+        elif self._running:
+            self._running = False
+            try:
+                self._slave.terminate()
+            except Exception as exc:  # a later start() resets it, or rearm() refuses it
+                self._failed = True
+                log.warning("FMU %s: terminate failed: %s", self.fmu_file.name, exc)
+
+    def rearm(self, robot: RobotParams | None = None, initial: InitialState | None = None,
+              rk4_step_s: float | None = None, **_ignored: object) -> bool:
+        """Ready a kept instance (``keep_instance``, shut down) for another run, for this
+        robot and initial state: its next :meth:`start` resets it (fmi2Reset / fmi3Reset)
+        instead of extracting and instantiating again. False if it cannot be reused (not
+        kept, freed, or failed with an FMI error): :meth:`close` it and make a new link."""
+        if not self.keep_instance or self._slave is None or self._failed:
+            return False
+        self.shutdown()  # terminates it if a run is still on
+        self.robot = robot if robot is not None else self.robot
+        self.initial = initial if initial is not None else self.initial
+        if rk4_step_s is not None:
+            self.settings = LinkSettings(rk4_step_s=rk4_step_s)
+        self._pending.clear()  # no plant channel of the last run leaks into this one
+        ctypes.memset(self._x_buf, 0, ctypes.sizeof(self._x_buf))
+        self._dirty = False
+        self._is_shutdown = False
+        return True
+
+    def close(self) -> None:
+        """Stop and free the instance for good (also a kept one)."""
+        self.shutdown()
         self._release()
 
     def _release(self) -> None:
