@@ -1,4 +1,4 @@
-"""Command line: ``wmr-hil run | compare | plot | fmu build | bridge | validate``."""
+"""Command line: ``wmr-hil run | compare | plot | campaign | fmu build | bridge | validate``."""
 
 from __future__ import annotations
 
@@ -362,6 +362,9 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--out", help="output folder (default: the user cache)")
     b.add_argument("--force", action="store_true", help="rebuild even if up to date")
     b.set_defaults(func=cmd_fmu_build)
+
+    from .campaign.cli import register as register_campaign
+    register_campaign(sub)
 
     p = sub.add_parser("bridge", help="run a plant node on a bus (CAN, zenoh)")
     bsub = p.add_subparsers(dest="bridge", required=True)

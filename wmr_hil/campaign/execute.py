@@ -1,0 +1,285 @@
+"""Run a campaign's variants on dask.distributed and collect one row per run.
+
+By default an embedded ``LocalCluster`` (worker processes, one thread each, everything on
+127.0.0.1) is started and closed here; with ``scheduler`` an existing cluster is used and
+nothing else changes. Rows are appended to the results folder as runs finish.
+
+Failures:
+
+- a run that raises is a row with its error (:func:`~wmr_hil.campaign.task.run_variant`
+  catches it in the worker); the campaign goes on;
+- a worker that dies running a variant (a segfault in an FMU, say) makes the scheduler
+  retry that variant on another worker, up to ``distributed.scheduler.allowed-failures``
+  times; then dask reports ``KilledWorker`` and the row says ``crashed``. The embedded
+  cluster sends each worker one run at a time (``worker-saturation`` 1.0), so a crash
+  counts against the run that caused it and no other;
+- Ctrl-C (SIGINT) stops: finished rows are written, unfinished runs are cancelled and
+  have no row (``--resume`` runs them).
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import signal
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, TextIO
+
+from ..exceptions import WmrHilError
+from .progress import Progress
+from .store import ResultStore
+from .task import STATUS_CRASHED, STATUS_ERROR, close_process_pools, failed_row, run_variant
+
+PLUGIN_NAME = "wmr-hil-campaign"
+#: how often the campaign looks for finished runs and for a stop request [s]
+POLL_S = 0.05
+
+
+class StopSignals:
+    """SIGINT / SIGTERM -> ``reason`` (checked between runs), so a stop never lands in the
+    middle of writing a row; the old handlers come back afterwards. Main thread only."""
+
+    def __init__(self):
+        self.reason: str | None = None
+        self._old: dict[int, Any] = {}
+
+    def _handler(self, signum: int, frame: Any) -> None:
+        self.reason = f"stopped by {signal.Signals(signum).name}"
+
+    def __enter__(self) -> "StopSignals":
+        if threading.current_thread() is threading.main_thread():
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                self._old[sig] = signal.signal(sig, self._handler)
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        for sig, old in self._old.items():
+            signal.signal(sig, old)
+
+
+class CampaignError(WmrHilError):
+    """The campaign could not run (no dask, no cluster at the address...)."""
+
+
+def _import_dask():
+    try:
+        import dask
+        import distributed
+    except ImportError as exc:  # pragma: no cover - the campaign extra is not installed
+        raise CampaignError(f"campaigns need dask.distributed: pip install 'wmr-hil[campaign]' ({exc})") from exc
+    return dask, distributed
+
+
+try:
+    from distributed.diagnostics.plugin import WorkerPlugin
+except ImportError:  # pragma: no cover - without the campaign extra, run_campaign says so
+    WorkerPlugin = object  # type: ignore[assignment,misc]
+
+
+class CampaignWorkerPlugin(WorkerPlugin):
+    """Per worker process: optionally ignore SIGINT (the embedded cluster's workers share
+    the terminal's process group: Ctrl-C is for the campaign, which stops them itself)
+    and free the kept plant instances when the worker closes."""
+
+    name = PLUGIN_NAME
+
+    def __init__(self, ignore_sigint: bool = False):
+        self.ignore_sigint = ignore_sigint
+
+    def setup(self, worker: Any) -> None:
+        if self.ignore_sigint and threading.current_thread() is threading.main_thread():
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+    def teardown(self, worker: Any) -> None:
+        close_process_pools()
+
+
+@dataclass
+class Outcome:
+    out: Path
+    total: int
+    skipped: int = 0
+    counts: dict[str, int] = field(default_factory=dict)
+    interrupted: bool = False
+    missing: int = 0
+    elapsed_s: float = 0.0
+    dashboard: str | None = None
+    workers: int = 0
+
+    @property
+    def complete(self) -> bool:
+        return not self.interrupted and self.missing == 0
+
+
+def _dashboard(client: Any) -> str | None:
+    try:
+        link = client.dashboard_link
+    except (KeyError, AttributeError, TypeError):
+        return None
+    return link or None
+
+
+def _start_cluster(campaign: Any, workers: int | None, scheduler: str | None, dashboard: bool,
+                   n_pending: int):
+    dask, distributed = _import_dask()
+    if scheduler is not None:
+        try:
+            client = distributed.Client(scheduler, timeout="10s")
+        except (OSError, TimeoutError) as exc:
+            raise CampaignError(f"--scheduler: cannot reach a dask scheduler at {scheduler!r}: {exc}") from exc
+        return None, client
+    n = workers or max(1, min(os.cpu_count() or 1, n_pending))
+    cfg = {"distributed.scheduler.allowed-failures": campaign.spec.campaign.allowed_failures,
+           "distributed.scheduler.worker-saturation": 1.0}
+    with dask.config.set(cfg):
+        # the scheduler's HTTP server always listens on a free loopback port (given no
+        # address it would take 8787); the dashboard pages are on it when asked for
+        cluster = distributed.LocalCluster(
+            n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
+            dashboard_address="127.0.0.1:0", scheduler_kwargs={"dashboard": dashboard},
+            silence_logs=logging.ERROR)
+        try:
+            client = distributed.Client(cluster)
+        except BaseException:
+            cluster.close()
+            raise
+    return cluster, client
+
+
+def _crash_text(exc: BaseException) -> str:
+    last = getattr(getattr(exc, "last_worker", None), "address", None)
+    tries = getattr(exc, "allowed_failures", None)
+    what = f"its worker process died {tries + 1} times running it" if tries is not None else "its worker died"
+    return f"{type(exc).__name__}: {what}" + (f" (last on {last})" if last else "")
+
+
+def run_campaign(campaign: Any, out: str | Path, *, workers: int | None = None,
+                 scheduler: str | None = None, resume: bool = False, fmt: str | None = None,
+                 progress: bool = True, dashboard: bool = True,
+                 stream: TextIO | None = None) -> Outcome:
+    """Run every variant of ``campaign`` that has no row in ``out`` yet."""
+    stream = stream if stream is not None else sys.stderr
+    store = ResultStore(out, campaign, fmt, resume)
+    t0 = time.monotonic()
+    outcome = Outcome(Path(out), len(campaign.variants))
+    with StopSignals() as stop:
+        try:
+            outcome = _run(campaign, store, outcome, resume, workers, scheduler, progress,
+                           dashboard, stream, stop)
+        finally:
+            outcome.elapsed_s = time.monotonic() - t0
+            store.close(counts=outcome.counts, interrupted=outcome.interrupted,
+                        missing=outcome.missing, skipped=outcome.skipped)
+    return outcome
+
+
+def _run(campaign: Any, store: ResultStore, outcome: Outcome, resume: bool, workers: int | None,
+         scheduler: str | None, progress: bool, dashboard: bool, stream: TextIO,
+         stop: StopSignals) -> Outcome:
+    done = store.done_ids() if resume else set()
+    pending = [v for v in campaign.variants if v["run_id"] not in done]
+    outcome.skipped = len(campaign.variants) - len(pending)
+    print(f"campaign {campaign.name}: {len(campaign.variants)} runs"
+          + (f", {outcome.skipped} already done" if resume else "")
+          + f", {len(pending)} to run -> {store.out}", file=stream)
+    if not pending:
+        return outcome
+    return _execute(campaign, store, pending, outcome, workers, scheduler, progress,
+                    dashboard, stream, stop)
+
+
+def _execute(campaign: Any, store: ResultStore, pending: list[dict[str, Any]], outcome: Outcome,
+             workers: int | None, scheduler: str | None, progress: bool, dashboard: bool,
+             stream: TextIO, stop: StopSignals) -> Outcome:
+    cluster, client = _start_cluster(campaign, workers, scheduler, dashboard, len(pending))
+    bar = None
+    remaining: dict[str, Any] = {}
+    try:
+        from distributed import as_completed
+        from distributed.scheduler import KilledWorker
+
+        info = client.scheduler_info()
+        outcome.workers = len(info.get("workers", {}))
+        outcome.dashboard = _dashboard(client) if dashboard or scheduler else None
+        where = f"the cluster at {client.scheduler.address}" if scheduler else "an embedded cluster"
+        print(f"running on {where}: {outcome.workers} worker(s)"
+              + (f"; dashboard: {outcome.dashboard}" if outcome.dashboard else ""), file=stream)
+        try:
+            store.record_versions(client.get_versions(check=False))
+        except Exception as exc:  # noqa: BLE001 - versions are a record, not a requirement
+            store.record_versions({"error": str(exc)})
+        store.note(scheduler=client.scheduler.address, workers=outcome.workers, dashboard=outcome.dashboard)
+        client.register_plugin(CampaignWorkerPlugin(ignore_sigint=scheduler is None), name=PLUGIN_NAME)
+        by_key: dict[str, dict[str, Any]] = {}
+        keys = []
+        for v in pending:
+            k = f"wmr-hil-{campaign.name}-{v['run_id']}"
+            by_key[k] = v
+            keys.append(k)
+        if stop.reason is not None:  # stopped while the cluster started
+            outcome.interrupted = True
+            outcome.missing = len(pending)
+            return outcome
+        futures = client.map(run_variant, pending, key=keys, retries=0)
+        remaining = {f.key: f for f in futures}
+        ac = as_completed(futures, with_results=True, raise_errors=False)
+        del futures
+        bar = Progress(len(pending), stream=stream, enabled=progress)
+        while not ac.is_empty():
+            if stop.reason is not None:
+                outcome.interrupted = True
+                print(f"\n{stop.reason}: cancelling the runs not finished; the finished ones' "
+                      "rows are kept", file=stream, flush=True)
+                break
+            if not ac.has_ready():
+                time.sleep(POLL_S)
+                continue
+            fut, result = next(ac)
+            v = by_key[fut.key]
+            if isinstance(result, dict):  # run_variant's row
+                row = result
+            elif isinstance(result, tuple) and len(result) == 3 and isinstance(result[1], BaseException):
+                exc = result[1]
+                row = failed_row(v, STATUS_CRASHED, _crash_text(exc)) if isinstance(exc, KilledWorker) \
+                    else failed_row(v, STATUS_ERROR, f"{type(exc).__name__}: {exc}")
+            elif fut.status in ("pending", "lost"):
+                # its result was on a worker that died before it was gathered: dask runs
+                # it again elsewhere; wait for that
+                ac.add(fut)
+                continue
+            else:  # cancelled (the cluster is gone): no row, --resume runs it
+                continue
+            remaining.pop(fut.key, None)
+            fut.release()
+            store.append(row)
+            outcome.counts[row["status"]] = outcome.counts.get(row["status"], 0) + 1
+            bar.update(row["status"])
+        outcome.missing = len(remaining)
+    finally:
+        # a second Ctrl-C only sets the flag again: it does not cut the clean-up short
+        if bar is not None:
+            bar.close(outcome)
+        store.flush()
+        if remaining:
+            try:
+                client.cancel(list(remaining.values()), force=True)
+            except Exception:  # noqa: BLE001 - the cluster may be gone already
+                pass
+        try:
+            client.close(timeout=10)
+        finally:
+            if cluster is not None:
+                cluster.close(timeout=20)
+    return outcome
+
+
+def local_sequential(campaign: Any, variants: list[dict[str, Any]] | None = None) -> list[dict[str, Any]]:
+    """The same runs in a plain loop in this process (the benchmark's baseline)."""
+    rows = [run_variant(v) for v in (variants if variants is not None else campaign.variants)]
+    close_process_pools()
+    return rows
+

@@ -1,0 +1,189 @@
+"""What a worker does with one variant: build the scenario, run it, return one row.
+
+:func:`run_variant` never raises for a run that fails: the row carries the error, so one
+bad run cannot stop a campaign. It runs the same in a Dask worker and in a plain loop.
+Plant instances that can be reset between runs (``Link.reusable``, e.g. the FMU link)
+are kept per process in a :class:`LinkPool`: one instance per plant configuration,
+reset for each run instead of extracted and instantiated again.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import math
+import os
+import time
+from typing import Any
+
+from ..exceptions import WmrHilError
+from ..link import Link, link_class, make_link
+
+#: columns that differ between two runs of the same variant (when, where, how long)
+TIMING_COLUMNS = ("wall_s", "link_s", "link_reused", "worker", "pid", "started_at", "finished_at")
+STATUS_OK, STATUS_STOPPED, STATUS_ERROR, STATUS_CRASHED = "ok", "stopped", "error", "crashed"
+#: plant options that come from the scenario, not from the plant's configuration
+_PER_RUN = ("robot", "initial", "dt_s", "rk4_step_s")
+
+
+class LinkPool:
+    """Plant links kept between runs, one per (link, options); others made per run."""
+
+    def __init__(self, reuse: bool = True):
+        self.reuse = reuse
+        self._links: dict[str, Link] = {}
+        #: how the last link was obtained: seconds, and whether it was reused
+        self.last_s = 0.0
+        self.last_reused = False
+        self.made = 0
+        self.reused = 0
+
+    def factory(self, name: str, **kwargs: Any) -> Link:
+        t0 = time.perf_counter()
+        self.last_reused = False
+        try:
+            if not (self.reuse and getattr(link_class(name), "reusable", False)):
+                self.made += 1
+                return make_link(name, **kwargs)
+            key = json.dumps([name, {k: v for k, v in kwargs.items() if k not in _PER_RUN}],
+                             sort_keys=True, default=str)
+            link = self._links.get(key)
+            per_run = {k: kwargs[k] for k in _PER_RUN if k in kwargs}
+            if link is not None:
+                if link.rearm(**per_run):  # type: ignore[attr-defined]
+                    self.reused += 1
+                    self.last_reused = True
+                    return link
+                self._links.pop(key)
+                link.close()  # type: ignore[attr-defined]
+            link = make_link(name, keep_instance=True, **kwargs)
+            self._links[key] = link
+            self.made += 1
+            return link
+        finally:
+            self.last_s = time.perf_counter() - t0
+
+    def close(self) -> None:
+        links, self._links = list(self._links.values()), {}
+        for link in links:
+            link.close()  # type: ignore[attr-defined]
+
+
+_POOLS: dict[bool, LinkPool] = {}
+
+
+def process_pool(reuse: bool = True) -> LinkPool:
+    """This process's pool (a Dask worker process keeps it between tasks)."""
+    if reuse not in _POOLS:
+        _POOLS[reuse] = LinkPool(reuse)
+    return _POOLS[reuse]
+
+
+def close_process_pools() -> None:
+    for pool in list(_POOLS.values()):
+        pool.close()
+    _POOLS.clear()
+
+
+def _scalar(v: Any) -> Any:
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    if v is None or isinstance(v, (bool, int, float, str)):
+        return v
+    return json.dumps(v, sort_keys=True, default=str)
+
+
+def result_metrics(res: Any) -> dict[str, Any]:
+    """A run's metrics as one flat dict of plain values (the run reports them; nothing
+    here knows their names)."""
+    out: dict[str, Any] = {}
+    for part in (res.observer or {}, res.metrics or {}):
+        out.update(part)
+    for k, v in (res.extra or {}).items():
+        out.setdefault(k, v)
+    return {k: _scalar(v) for k, v in out.items()}
+
+
+def probe_metric_names(sc: Any, controller: str) -> list[str]:
+    """The metric names a run of ``sc`` with ``controller`` reports: a two-tick run on the
+    reference plant (or, where that plant refuses the scenario, the accumulators' keys)."""
+    from ..runner import build_metrics, run_scenario
+
+    try:
+        return list(result_metrics(run_scenario(sc, controller, "reference", duration_s=2 * sc.dt_s)))
+    except WmrHilError:
+        m = build_metrics(sc)
+        return list({**m.observer_metrics(), **m.controller_metrics()})
+
+
+def _worker_name() -> str:
+    try:
+        from distributed import get_worker
+
+        return get_worker().address
+    except (ImportError, ValueError):
+        return f"local:{os.getpid()}"
+
+
+def _now() -> str:
+    return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="milliseconds")
+
+
+def base_row(v: dict[str, Any]) -> dict[str, Any]:
+    """The parameter columns of a variant's row."""
+    row: dict[str, Any] = {"run_id": v["run_id"], "scenario": v["scenario"], "controller": v["controller"],
+                           "plant": v["plant"], "seed": v["seed"], "repeat": v["repeat"]}
+    for k, val in v["overrides"].items():
+        if k != "seed":
+            row[k] = _scalar(val)
+    for k, val in v["gains"].items():
+        row[f"gains.{k}"] = _scalar(val)
+    return row
+
+
+def failed_row(v: dict[str, Any], status: str, error: str) -> dict[str, Any]:
+    row = base_row(v)
+    row.update(status=status, error=error, completed=False, ticks=None, stop_reason=None)
+    row.update({m: None for m in v.get("metrics") or ()})
+    row.update({k: None for k in TIMING_COLUMNS})
+    return row
+
+
+def run_variant(v: dict[str, Any], pool: LinkPool | None = None) -> dict[str, Any]:
+    """Run one variant -> its row (status ok | stopped | error; never raises for the run)."""
+    from ..runner import run_scenario
+    from .variants import build_scenario
+
+    if pool is None:
+        pool = process_pool(v.get("reuse", True))
+    started = _now()
+    t0 = time.perf_counter()
+    pool.last_s, pool.last_reused = 0.0, False
+    row = base_row(v)
+    res = None
+    error = None
+    try:
+        sc = build_scenario(v)
+        res = run_scenario(sc, v["controller"], v["plant"], v["plant_options"],
+                           link_factory=pool.factory)
+    except Exception as exc:  # noqa: BLE001 - the row carries it; the campaign goes on
+        res = getattr(exc, "result", None)
+        error = f"{type(exc).__name__}: {exc}"
+        # stopped: the run stopped itself safely after it ran (a link failure, a bus-off);
+        # error: it raised anything else (a bug, a refusal before the first tick)
+        stopped = isinstance(exc, WmrHilError) and res is not None and res.ticks > 0
+    metrics: dict[str, Any] = result_metrics(res) if res is not None else {}
+    if error is None:
+        status = STATUS_OK if res.completed else STATUS_STOPPED
+        error = None if res.completed else res.stop_reason
+    else:
+        status = STATUS_STOPPED if stopped else STATUS_ERROR
+    row.update(status=status, error=error,
+               completed=bool(res.completed) if res is not None else False,
+               ticks=res.ticks if res is not None else None,
+               stop_reason=res.stop_reason if res is not None else None)
+    keep = v.get("metrics")
+    row.update({m: metrics.get(m) for m in keep} if keep is not None else metrics)
+    row.update(wall_s=time.perf_counter() - t0, link_s=pool.last_s, link_reused=pool.last_reused,
+               worker=_worker_name(), pid=os.getpid(), started_at=started, finished_at=_now())
+    return row
