@@ -12,7 +12,8 @@ import pytest
 from conftest import CONFIGS, run_cli
 from wmr_hil.campaign.paths import check_path, format_path, parse_path, set_path
 from wmr_hil.campaign.variants import load_campaign, run_id
-from wmr_hil.config import ScenarioModel, _read_toml
+from wmr_hil.config import ScenarioModel
+from wmr_hil.inputs import read_toml
 from wmr_hil.exceptions import ConfigError
 
 SMOKE = CONFIGS / "campaigns" / "smoke.toml"
@@ -27,7 +28,7 @@ def write(tmp_path, text, name="c.toml"):
 
 
 def test_paths_parse_check_and_set():
-    raw = _read_toml(BASE)
+    raw = read_toml(BASE, "scenario")
     assert parse_path("faults[0].value") == ("faults", 0, "value")
     assert format_path(parse_path(" evaluation.start_s ")) == "evaluation.start_s"
     for bad in ("a..b", "[0]", "faults[0]value", "faults.[0]", "", "1x"):

@@ -52,20 +52,32 @@ def format_path(parts: Path) -> str:
     return out
 
 
-def _unwrap(ann: Any) -> Any:
-    """Annotated[X, ...] -> X; X | None -> X (the model member of a union, if any)."""
+def _strip(ann: Any) -> Any:
+    while typing.get_origin(ann) is typing.Annotated:
+        ann = typing.get_args(ann)[0]
+    return ann
+
+
+def _is_model(a: Any) -> bool:
+    return isinstance(a, type) and issubclass(a, BaseModel)
+
+
+def _unwrap(ann: Any, data: Any = None) -> Any:
+    """Annotated[X, ...] -> X; X | None -> X; a union of models (a tagged union such as the
+    trajectory kinds) -> the member the data's ``kind`` selects, else the first."""
     while True:
-        origin = typing.get_origin(ann)
-        if origin is typing.Annotated:
-            ann = typing.get_args(ann)[0]
-            continue
-        if origin in (Union, types.UnionType):
-            args = [a for a in typing.get_args(ann) if a is not type(None)]
-            models = [a for a in args if isinstance(a, type) and issubclass(a, BaseModel)]
-            lists = [a for a in args if typing.get_origin(a) is list]
-            ann = models[0] if models else lists[0] if lists else args[0] if len(args) == 1 else Any
-            continue
-        return ann
+        ann = _strip(ann)
+        if typing.get_origin(ann) not in (Union, types.UnionType):
+            return ann
+        args = [_strip(a) for a in typing.get_args(ann) if a is not type(None)]
+        models = [a for a in args if _is_model(a)]
+        lists = [a for a in args if typing.get_origin(a) is list]
+        if models:
+            kind = data.get("kind") if isinstance(data, dict) else None
+            chosen = [m for m in models if "kind" in m.model_fields and
+                      kind in typing.get_args(_strip(m.model_fields["kind"].annotation))]
+            return (chosen or models)[0]
+        ann = lists[0] if lists else args[0] if len(args) == 1 else Any
 
 
 def check_path(model: type[BaseModel], raw: Any, parts: Path) -> str | None:
@@ -74,7 +86,7 @@ def check_path(model: type[BaseModel], raw: Any, parts: Path) -> str | None:
     data = raw
     for i, part in enumerate(parts):
         here = format_path(parts[:i]) or "the scenario"
-        ann = _unwrap(ann)
+        ann = _unwrap(ann, data)
         if isinstance(part, int):
             if typing.get_origin(ann) is not list:
                 return f"{here} is not a list, so it has no [{part}]"

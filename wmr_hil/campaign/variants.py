@@ -19,8 +19,9 @@ from typing import Any
 
 import numpy as np
 
-from ..config import ControllerModel, RobotModel, Scenario, ScenarioModel, _problems, _read_toml, \
+from ..config import ControllerModel, RobotModel, Scenario, ScenarioModel, _problems, \
     load_scenario, scenario_problems
+from ..inputs import read_toml
 from ..exceptions import ConfigError
 from ..link import available_links
 from ..resources import resolve_scenario
@@ -146,7 +147,7 @@ def load_campaign(path: str | Path) -> Campaign:
     p = Path(path)
     if p.is_dir():
         raise ConfigError(f"campaign: {str(p)!r} is a folder, expected a campaign file (.toml)")
-    raw = _read_toml(p)
+    raw = read_toml(p, "campaign")
     text = p.read_text(encoding="utf-8")
     spec, problems = load_campaign_file(raw)
     if spec is None:
@@ -179,8 +180,8 @@ def load_campaign(path: str | Path) -> Campaign:
         except ConfigError as exc:
             problems.append(f"campaign.scenarios[{i}]: {name!r}: {exc}")
             continue
-        sraw = _read_toml(sp)
-        ctrl_raw = _read_toml(sc.controllers_path).get("controllers", {})
+        sraw = read_toml(sp, "scenario")
+        ctrl_raw = read_toml(sc.controllers_path, "controllers").get("controllers", {})
         for j, cname in enumerate(c.controllers):
             if cname not in ctrl_raw:
                 problems.append(f"campaign.controllers[{j}]: {cname!r} is not in {sc.controllers_path} "
@@ -194,7 +195,7 @@ def load_campaign(path: str | Path) -> Campaign:
         for f in (sp, sc.robot_path, sc.controllers_path):
             base_files[str(Path(f).resolve())] = _sha(Path(f))
         bases.append({"label": name, "path": str(sp), "data": sraw,
-                      "robot": _read_toml(sc.robot_path), "controllers": ctrl_raw, "scenario": sc})
+                      "robot": read_toml(sc.robot_path, "robot"), "controllers": ctrl_raw, "scenario": sc})
     links = available_links()
     for j, plant in enumerate(c.plants):
         if plant not in links:
