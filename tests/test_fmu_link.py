@@ -274,7 +274,8 @@ def test_wrong_causality_and_unknown_parameter_reported_together():
     assert ("commands.tau_left_nm: FMU variable 'x_m' is an output, not an input; inputs are: tau_left_Nm, "
             "tau_right_Nm, delta_mass_kg, delta_inertia_kgm2, v_loss_frac, omega_loss_frac") in msg
     assert "measurements.y_m: FMU variable 'tau_right_Nm' is an input, not an output; outputs are: x_m" in msg
-    assert "parameters.mass: FMU has no parameter 'mass'; parameters are: mass_kg, inertia_kgm2" in msg
+    assert ("parameters.mass: FMU has no parameter 'mass' (did you mean 'mass_kg'?); parameters are: "
+            "mass_kg, inertia_kgm2") in msg
 
 
 def test_unknown_mapping_keys_all_reported(tmp_path):

@@ -259,16 +259,20 @@ def cmd_scenarios(args: argparse.Namespace) -> int:
 
 
 def cmd_validate(args: argparse.Namespace) -> int:
-    from .config import load_scenario
-    from .resources import resolve_scenario
+    from .validate import validate_file
     bad = 0
     for f in args.files:
         try:
-            load_scenario(resolve_scenario(f))
-            print(f"{f}: ok")
-        except ConfigError as exc:
+            report = validate_file(f)
+        except WmrHilError as exc:  # here every problem is the file's: bad input
             bad += 1
             print(f"error: {exc}", file=sys.stderr)
+            continue
+        print(f"{f}: ok ({report['kind']})")
+        for line in report["lines"]:
+            print(f"  {line}")
+        for w in report["warnings"]:
+            print(f"warning: {f}: {w}", file=sys.stderr)
     return 2 if bad else 0
 
 
@@ -352,7 +356,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("scenarios", help="list the packaged scenarios (usable by name)")
     p.set_defaults(func=cmd_scenarios)
 
-    p = sub.add_parser("validate", help="check scenario files (and the files they use)")
+    p = sub.add_parser("validate", help="check config files, recognised by content: scenarios (and the "
+                                         "files they use), plant mappings (against their FMU), CAN and "
+                                         "zenoh link configs, robot and controllers files")
     p.add_argument("files", nargs="+")
     p.set_defaults(func=cmd_validate)
 

@@ -33,6 +33,7 @@ from wmr_hil.procs import spawn, stop as stop_child
 from wmr_hil.signals import Measurement
 
 from .busload import _load_text, profile_load
+from .check import check_link_config
 from .faultbus import FaultInjectingBus, describe_error_frame, open_bus
 from .framelog import _FrameLog
 from .plants import make_plant_factory
@@ -52,6 +53,9 @@ class CanLink(Link):
     ``configs/can/can.toml``); keywords override them. ``bus`` (tests) injects an already
     open python-can bus. ``log_file`` (.blf .asc .log) records every frame both ways.
     """
+
+    #: ``wmr-hil validate`` on a link config (through the link registry)
+    check_config = staticmethod(check_link_config)
 
     name = "can"
 

@@ -22,6 +22,7 @@ from wmr_hil.params import InitialState, RobotParams
 from wmr_hil.signals import Measurement
 
 from .archive import check_binary, inspect_fmu, load_slave
+from .check import check_mapping_file
 from .calls import _LOG_SINKS, _fmi2_callbacks, _status_name, bind_functions
 from .exchange import FmuExchange
 from .mapping import MEASUREMENT_SIGNALS, LinkSettings, resolve_plant_config
@@ -37,6 +38,8 @@ class FmuLink(FmuExchange, Link):
     time_mode = "lockstep"
     #: one instance can serve run after run (``keep_instance``, :meth:`rearm`)
     reusable = True
+    #: ``wmr-hil validate`` on a plant mapping file (through the link registry)
+    check_config = staticmethod(check_mapping_file)
 
     def __init__(self, robot: RobotParams | None = None, initial: InitialState | None = None,
                  plant_config: str | Path | Mapping[str, Any] | None = None,

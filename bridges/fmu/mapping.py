@@ -173,6 +173,21 @@ def _parse_param(where: str, raw: Any, problems: list[str]) -> ParamValue | None
     return None
 
 
+_QUOTING = ("; an FMU variable name is a string: quote it, x_m = { variable = \"body.pos.x\" }; an "
+            "FMU parameter with dots in its name is a quoted key: \"body.mass\" = \"robot.mass_kg\"")
+
+
+def _dotted_keys(key: str, raw: Any) -> list[str]:
+    """``a.b = 1`` unquoted is ``a = { b = 1 }`` in TOML: the dotted names meant, if so."""
+    if not isinstance(raw, dict) or set(raw) <= {"value", "scale", "offset"}:
+        return []
+    out = []
+    for k, v in raw.items():
+        sub = _dotted_keys(k, v)
+        out += [f"{key}.{s}" for s in sub] if sub else [f"{key}.{k}"]
+    return out
+
+
 def load_mapping(source: str | Path | Mapping[str, Any]) -> PlantMapping:
     """Read and shape-check a plant mapping (a TOML file, or an already parsed dict)."""
     if isinstance(source, Mapping):
@@ -185,7 +200,8 @@ def load_mapping(source: str | Path | Mapping[str, Any]) -> PlantMapping:
         try:  # a file, readable, not empty, UTF-8, TOML (wmr_hil.inputs)
             data = read_toml(path, "plant_config")
         except ConfigError as exc:
-            raise FmuMappingError(exc.problems, source=exc.source) from None
+            raise FmuMappingError([p + _QUOTING if "not valid TOML" in p else p for p in exc.problems],
+                                  source=exc.source) from None
     problems: list[str] = []
     for key in data:
         if key not in SECTION_KEYS:
@@ -247,6 +263,13 @@ def load_mapping(source: str | Path | Mapping[str, Any]) -> PlantMapping:
                         "wheel_right_radps (the other pair is derived)")
     params = {}
     for k, raw in sections["parameters"].items():
+        dotted = _dotted_keys(k, raw)
+        if dotted:  # an unquoted dotted key: TOML made it a table of tables
+            quoted = ", ".join('"' + d + '" = ...' for d in dotted)
+            problems.append(
+                f"parameters.{k}: a table, not a value; FMU parameter names with dots must be "
+                f"quoted keys in TOML: write {quoted}")
+            continue
         p = _parse_param(f"parameters.{k}", raw, problems)
         if p is not None:
             params[k] = p

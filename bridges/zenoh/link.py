@@ -27,6 +27,7 @@ from wmr_hil.link import Link
 from wmr_hil.params import InitialState, RobotParams
 from wmr_hil.signals import Measurement
 
+from .check import check_link_config
 from .node import ZenohPlantNode
 from .process import node_command, start_node, stop_process, wait_ready
 from .session import _endpoints, free_port, loopback_endpoint, open_session, session_config
@@ -43,6 +44,9 @@ class ZenohLink(Link):
     - ``thread``: same, on a thread of this process (quick tests);
     - ``external``: connect to a node already running (``session_config``/``endpoint``).
     """
+
+    #: ``wmr-hil validate`` on a link config (through the link registry)
+    check_config = staticmethod(check_link_config)
 
     name = "zenoh"
 
