@@ -226,9 +226,12 @@ class FaultLayer(Link):
         can_faults = [f for f in self.specs if f.category == "bus" and f.kind in CAN_BUS_KINDS]
         if can_faults and not hasattr(self.inner, "install_bus_faults"):
             kinds = ", ".join(sorted({f.kind for f in can_faults}))
+            where = ", ".join(f.where for f in can_faults)
             raise UnsupportedChannelError(
-                f"faults: bus fault(s) {kinds} exist only on a CAN bus; link '{self.inner.name}' "
-                f"cannot carry them (CAN-only kinds: {', '.join(CAN_BUS_KINDS)})")
+                f"scenario {scenario + ' ' if scenario else ''}cannot run on this plant: {where}: "
+                f"bus fault(s) {kinds} exist only on a CAN bus; link '{self.inner.name}' "
+                f"cannot carry them (CAN-only kinds: {', '.join(CAN_BUS_KINDS)}); to run it, "
+                f"use --plant can")
 
     # -- the tick -------------------------------------------------------------------------
 
