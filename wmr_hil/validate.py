@@ -8,7 +8,8 @@ would check it, without running anything.
 - a CAN link config (``[bus]``, ``[nodes]``, ``[link]``) or a ``.dbc``: through the ``can`` link;
 - a zenoh session config (``.json5``) or the zenoh key table (``[keys]`` + ``[wire]``):
   through the ``zenoh`` link;
-- a robot file (Table 1's fields) or a controllers file (``[controllers]``).
+- a robot file (Table 1's fields) or a controllers file (``[controllers]``);
+- a campaign file (``[campaign]``): expanded into its runs, each variant validated.
 
 Links are reached through the link registry (``check_config`` of the link class).
 """
@@ -57,6 +58,13 @@ def _controllers(path: Path) -> dict[str, Any]:
     return {"kind": "controllers file", "warnings": [], "lines": [", ".join(names)]}
 
 
+def _campaign(path: Path) -> dict[str, Any]:
+    from .campaign.variants import load_campaign
+    c = load_campaign(path)
+    return {"kind": "campaign file", "warnings": [], "lines": [
+        f"{c.name}: {len(c.variants)} run(s) over {', '.join(c.swept) or 'no swept field'}"]}
+
+
 def recognise(path: Path, data: dict[str, Any] | None) -> tuple[str, Callable[[Path], dict[str, Any]]]:
     """What a file is, from its suffix and its top-level keys."""
     suffix = path.suffix.lower()
@@ -71,6 +79,8 @@ def recognise(path: Path, data: dict[str, Any] | None) -> tuple[str, Callable[[P
         return "zenoh key table", _via_link("zenoh")
     if keys & {"bus", "nodes", "link"} and not keys & _SCENARIO_KEYS:
         return "CAN link config", _via_link("can")
+    if "campaign" in keys:
+        return "campaign file", _campaign
     if "controllers" in keys:
         return "controllers file", _controllers
     if keys & _SCENARIO_KEYS:
@@ -83,8 +93,8 @@ def recognise(path: Path, data: dict[str, Any] | None) -> tuple[str, Callable[[P
         f"not a file 'wmr-hil validate' knows: top-level keys {', '.join(sorted(keys)) or 'none'}; "
         "expected a scenario (name, duration_s, trajectory, faults ...), a plant mapping "
         "([fmu], [commands], [measurements]), a CAN link config ([bus], [nodes], [link]) or "
-        "a .dbc, a zenoh session config (.json5) or key table ([keys], [wire]), a robot file "
-        "or a controllers file ([controllers])", source=str(path))
+        "a .dbc, a zenoh session config (.json5) or key table ([keys], [wire]), a robot file, "
+        "a controllers file ([controllers]) or a campaign file ([campaign])", source=str(path))
 
 
 def validate_file(arg: str) -> dict[str, Any]:
