@@ -1,177 +1,234 @@
-"""Benchmark: the 1 kHz wall-clock loop over virtual CAN, side by side with raw python-can.
+"""CAN (python-can ``virtual``): the lockstep loop per tick against the fastest plain
+python-can one-frame echo, and the 1 kHz wall-clock loop, in one run.
 
-In one run, on one machine state:
+    .venv/bin/python benchmarks/bench_can.py [--ticks 2000] [--rounds 7] [--plant fmu|reference]
+                                             [--wall-ticks 5000] [--json FILE]
 
-1. raw echo, 1 frame: python-can ``virtual`` send -> an echo thread -> recv (the issue's
-   baseline, "about 32 us median");
-2. raw echo, the link's schedule: 2 frames out (TorqueCmd, SYNC), 4 back (the feedback),
-   still raw python-can, no cantools, no plant: what the frame count itself costs;
-3. the CAN link in ``wmr_hil.loop.run_realtime`` at 1 kHz (wall mode, simulated drive node
-   in a thread serving the reference plant): command-to-feedback latency on the bus (the
-   timestamp of the frame completing the answer minus the command's send time), frames
-   lost (counter gaps), deadlines missed, loop lateness;
-4. the CAN link in lockstep (virtual time): ticks per second.
-
-    .venv/bin/python benchmarks/bench_can.py [--ticks 10000] [--json FILE]
-
-Bounded: ``--ticks`` (default 10000, at most 60000) for every part.
+Each round (the order inside a round alternates between rounds) measures:
+  raw one-frame echoes, plain python-can, two buses on one virtual channel, 8-byte frames:
+    - ``thread``: an echo thread blocked in ``recv()`` answers each frame;
+    - ``notifier``: a ``can.Notifier`` listener (its own thread) answers each frame;
+    - ``inline``: the echoing bus is read and answered on the caller's thread (no thread
+      hand-off at all: what python-can's frames cost by themselves);
+    the fastest of the three medians is the round's baseline. For context the same three
+    with the link's own schedule (2 frames out, 4 back) are measured too.
+  the CAN link in lockstep (virtual time), case 2, ``ftc``, fault layer, metrics and
+  isolation, exactly as ``wmr-hil compare case2 --plant can`` runs it (one tick: plant
+  fault frames when they change, TorqueCmd, SYNC; WheelFbLeft/Right, PoseXY, PoseTheta):
+    - ``inline``: the simulated drive node served on the caller's thread (the default on
+      a virtual bus in lockstep, ``link.inline_node = true``);
+    - ``thread``: the node on its own thread (``inline_node = false``, the previous way).
+  Per tick = the median gap between consecutive ticks.
+After the rounds, once: the 1 kHz wall-clock loop (``run_realtime``, node thread serving the
+reference plant) for ``--wall-ticks``: command-to-feedback latency on the bus, frames lost.
+Aim (issue 14): lockstep per tick <= 1.5 x the fastest raw one-frame echo. Bounded: about
+2-3 s per round and ``--wall-ticks`` ms for the wall loop (well under a minute in all).
 """
 
 from __future__ import annotations
 
 import argparse
-import gc
 import json
-import statistics
 import sys
 import threading
 import time
 import uuid
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "benchmarks"))
 
 import can  # noqa: E402
 
+from benchutil import Rounds, machine_state, median, pct  # noqa: E402
+
 from wmr_hil.bridges.can import CanLink  # noqa: E402
-from wmr_hil.controllers import Controller, ControllerSpec  # noqa: E402
+from wmr_hil.config import load_scenario  # noqa: E402
+from wmr_hil.controllers import Controller  # noqa: E402
+from wmr_hil.isolation import Isolator  # noqa: E402
 from wmr_hil.loop import run_lockstep, run_realtime  # noqa: E402
-from wmr_hil.metrics import MetricsAccumulator  # noqa: E402
-from wmr_hil.params import InitialState, RobotParams  # noqa: E402
-from wmr_hil.schedule import Schedule  # noqa: E402
-from wmr_hil.schedule import ScheduledChannel as SC  # noqa: E402
-from wmr_hil.trajectories import Circle  # noqa: E402
+from wmr_hil.resources import resolve_scenario  # noqa: E402
+from wmr_hil.runner import build_metrics  # noqa: E402
 
 MAX_TICKS = 60_000
-DT = 1e-3
 
 
-def pct(xs: list[float], q: float) -> float:
-    xs = sorted(xs)
-    return xs[min(len(xs) - 1, int(q * len(xs)))] if xs else float("nan")
+def _buses():
+    ch = f"bench-raw-{uuid.uuid4().hex[:8]}"
+    return can.Bus(interface="virtual", channel=ch), can.Bus(interface="virtual", channel=ch)
 
 
-def summary_us(ns: list[int]) -> dict[str, float]:
-    us = [x / 1e3 for x in ns]
-    return {"median_us": statistics.median(us) if us else float("nan"),
-            "p99_us": pct(us, 0.99), "max_us": max(us) if us else float("nan"), "n": len(us)}
+def _frames(k: int, base: int) -> list[can.Message]:
+    return [can.Message(arbitration_id=base + i, data=bytes(8), is_extended_id=False)
+            for i in range(k)]
 
 
-def raw_echo(n: int, out_frames: int, back_frames: int) -> dict[str, float]:
-    """Main thread sends ``out_frames``, an echo thread answers each cycle with ``back_frames``."""
-    ch = f"bench-raw-{uuid.uuid4().hex[:6]}"
-    a, b = can.Bus(interface="virtual", channel=ch), can.Bus(interface="virtual", channel=ch)
-    out = [can.Message(arbitration_id=0x201 + i, data=bytes(8), is_extended_id=False)
-           for i in range(out_frames)]
-    back = [can.Message(arbitration_id=0x181 + i, data=bytes(8), is_extended_id=False)
-            for i in range(back_frames)]
+def raw_echo(kind: str, n: int, out_k: int = 1, back_k: int = 1) -> list[int]:
+    """Round trips (ns) of ``out_k`` frames out and ``back_k`` back; see the module doc."""
+    a, b = _buses()
+    out, back = _frames(out_k, 0x201), _frames(back_k, 0x181)
     stop = threading.Event()
+    helper = None
+    notifier = None
+    got = [0]
 
-    def echo():
-        k = 0
-        while not stop.is_set():
-            m = b.recv(0.05)
-            if m is None:
-                continue
-            k += 1
-            if k == out_frames:
-                k = 0
-                for f in back:
-                    b.send(f)
+    def answer(_m=None):
+        got[0] += 1
+        if got[0] == out_k:
+            got[0] = 0
+            for f in back:
+                b.send(f)
 
-    th = threading.Thread(target=echo, daemon=True)
-    th.start()
+    if kind == "thread":
+        def echo():
+            while not stop.is_set():
+                if b.recv(0.05) is not None:
+                    answer()
+        helper = threading.Thread(target=echo, daemon=True)
+        helper.start()
+    elif kind == "notifier":
+        notifier = can.Notifier(b, [answer], timeout=0.05)
     lat = []
-    lost = 0
+    ns = time.perf_counter_ns
+    a_send, a_recv, b_recv = a.send, a.recv, b.recv
     try:
         for _ in range(n):
-            t0 = time.perf_counter_ns()
+            t0 = ns()
             for f in out:
-                a.send(f)
-            got = 0
-            while got < back_frames:
-                if a.recv(1.0) is None:
-                    lost += back_frames - got
-                    break
-                got += 1
-            lat.append(time.perf_counter_ns() - t0)
+                a_send(f)
+            if kind == "inline":
+                while b_recv(0.0) is not None:
+                    answer()
+            for _ in range(back_k):
+                if a_recv(1.0) is None:
+                    raise RuntimeError(f"raw echo ({kind}): a frame did not come back")
+            lat.append(ns() - t0)
     finally:
         stop.set()
-        th.join(2.0)
+        if helper is not None:
+            helper.join(2.0)
+        if notifier is not None:
+            notifier.stop()
         a.shutdown()
         b.shutdown()
-    return {**summary_us(lat), "lost": lost}
+    return lat
 
 
-def controller() -> Controller:
-    g = dict(kp_v=150, ki_v=0.01, kd_v=0.001, kp_omega=50, ki_omega=0.1, kd_omega=0.001)
-    spec = ControllerSpec("ftc", True, True, 5, 5, 0.2, g, v_max_mps=3, omega_max_radps=3)
-    return Controller(spec, Circle(), DT)
+def case2_parts(sc):
+    spec = sc.controller("ftc")
+    cfg = sc.isolation
+    iso = Isolator(spec.model, sc.eval_start_s, cfg.wheel_threshold_radps,
+                   cfg.torque_threshold_nm, cfg.hold_s, cfg.ratio, cfg.torque_rel_threshold)
+    return Controller(spec, sc.trajectory, sc.dt_s), iso, build_metrics(sc)
 
 
-def schedule() -> Schedule:
-    return Schedule([SC("v_loss_frac", "sinusoid", start_s=3, amplitude=0.25, omega_radps=1.0),
-                     SC("omega_loss_frac", "step", start_s=3, value=0.3)])
-
-
-def can_wall(n: int) -> dict[str, object]:
-    link = CanLink(RobotParams(), InitialState(), DT, plant="reference", mode="wall",
-                   channel=f"bench-wall-{uuid.uuid4().hex[:6]}", latency_samples=MAX_TICKS + 10)
-    met = MetricsAccumulator(1.0, n * DT, 3.0)
-    res = run_realtime(link, controller(), schedule(), DT, n * DT, met, handle_signals=False,
-                       watchdog_timeout_s=1.0)
+def lockstep_ticks(sc, n: int, plant: str, inline: bool) -> tuple[list[int], dict]:
+    link = CanLink(sc.robot, sc.initial, sc.dt_s, plant=plant, inline_node=inline,
+                   channel=f"bench-ls-{uuid.uuid4().hex[:8]}")
+    ctrl, iso, met = case2_parts(sc)
+    stamps: list[int] = []
+    ns = time.perf_counter_ns
+    res = run_lockstep(link, ctrl, sc.faults, sc.dt_s, n * sc.dt_s, met, isolator=iso,
+                       on_tick=lambda k, t: stamps.append(ns()))
+    assert res.completed, res.stop_reason
     st = link.stats()
-    return {"latency": summary_us(list(link.latency_ns)), "frames_lost": st["lost"],
-            "incomplete": st["incomplete"], "stale_exchanges": st["stale_exchanges"],
-            "ticks": res.ticks, "completed": res.completed, "timing": res.timing,
-            "node_clamped_steps": st["node"].get("clamped_steps", 0), "bus_load": link.bus_load()["load_percent"]}
+    return [b - a for a, b in zip(stamps, stamps[1:])], st
 
 
-def can_lockstep(n: int) -> dict[str, float]:
-    link = CanLink(RobotParams(), InitialState(), DT, plant="reference",
-                   channel=f"bench-ls-{uuid.uuid4().hex[:6]}")
-    met = MetricsAccumulator(1.0, n * DT, 3.0)
-    t0 = time.perf_counter()
-    res = run_lockstep(link, controller(), schedule(), DT, n * DT, met)
-    wall = time.perf_counter() - t0
-    return {"ticks": res.ticks, "wall_s": wall, "ticks_per_s": res.ticks / wall,
-            "us_per_tick": 1e6 * wall / res.ticks}
+def can_wall(sc, n: int) -> dict:
+    link = CanLink(sc.robot, sc.initial, sc.dt_s, plant="reference", mode="wall",
+                   channel=f"bench-wall-{uuid.uuid4().hex[:8]}", latency_samples=MAX_TICKS + 10)
+    ctrl, iso, met = case2_parts(sc)
+    res = run_realtime(link, ctrl, sc.faults, sc.dt_s, n * sc.dt_s, met, isolator=iso,
+                       handle_signals=False, watchdog_timeout_s=1.0)
+    st = link.stats()
+    lat = [x / 1e3 for x in link.latency_ns]
+    return {"latency_p50_us": median(lat), "latency_p99_us": pct(lat, 0.99),
+            "frames_lost": st["lost"], "incomplete": st["incomplete"], "ticks": res.ticks,
+            "completed": res.completed, "timing": res.timing,
+            "bus_load_percent": link.bus_load()["load_percent"]}
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--ticks", type=int, default=10_000, help=f"ticks per part (<= {MAX_TICKS})")
-    ap.add_argument("--json", help="also write the figures as JSON")
+    ap = argparse.ArgumentParser(description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--ticks", type=int, default=2000,
+                    help=f"samples per figure and round (default 2000, 100..{MAX_TICKS})")
+    ap.add_argument("--rounds", type=int, default=7, help="rounds (default 7, at most 40)")
+    ap.add_argument("--plant", choices=("fmu", "reference"), default="fmu",
+                    help="what the simulated node serves in lockstep (default fmu, as compare)")
+    ap.add_argument("--wall-ticks", type=int, default=5000,
+                    help=f"ticks of the 1 kHz wall loop (default 5000, 0 to skip, <= {MAX_TICKS})")
+    ap.add_argument("--json", help="write every per-round figure to this file")
     args = ap.parse_args(argv)
-    if not 1 <= args.ticks <= MAX_TICKS:
-        ap.error(f"--ticks: must be 1..{MAX_TICKS}, got {args.ticks}")
+    if not 100 <= args.ticks <= MAX_TICKS:
+        ap.error(f"--ticks: must be within 100..{MAX_TICKS}, got {args.ticks}")
+    if not 1 <= args.rounds <= 40:
+        ap.error(f"--rounds: must be within 1..40, got {args.rounds}")
+    if not 0 <= args.wall_ticks <= MAX_TICKS:
+        ap.error(f"--wall-ticks: must be within 0..{MAX_TICKS}, got {args.wall_ticks}")
     n = args.ticks
-    gc.collect()
-    out = {"ticks": n, "python": sys.version.split()[0], "can": can.__version__,
-           "switch_interval_s": sys.getswitchinterval()}
-    out["raw_echo_1x1"] = raw_echo(n, 1, 1)
-    out["raw_echo_2x4"] = raw_echo(n, 2, 4)
-    out["can_wall_1khz"] = can_wall(n)
-    out["can_lockstep"] = can_lockstep(n)
-
-    r1, r24, w = out["raw_echo_1x1"], out["raw_echo_2x4"], out["can_wall_1khz"]
-    lat, tm = w["latency"], w["timing"]
-    print(f"bench_can: {n} ticks each, python {out['python']}, python-can {out['can']}, virtual bus")
-    print(f"{'':38}{'median us':>11}{'p99 us':>11}{'lost':>7}")
-    print(f"{'raw python-can echo, 1 frame each way':38}{r1['median_us']:11.1f}{r1['p99_us']:11.1f}{r1['lost']:7d}")
-    print(f"{'raw python-can echo, 2 out / 4 back':38}{r24['median_us']:11.1f}{r24['p99_us']:11.1f}{r24['lost']:7d}")
-    print(f"{'CAN link, 1 kHz wall loop (cmd->fb)':38}{lat['median_us']:11.1f}{lat['p99_us']:11.1f}{w['frames_lost']:7d}")
-    print(f"  link over raw 1-frame echo at the median: {lat['median_us'] - r1['median_us']:+.1f} us; "
-          f"over the raw 2/4 schedule: {lat['median_us'] - r24['median_us']:+.1f} us")
-    print(f"  wall loop: {tm['ticks']} ticks, missed deadlines {tm['missed_deadlines']} "
-          f"({100 * tm['missed_rate']:.2f} %), lateness p50/p99 {tm['lateness_us']['p50']:.0f}/"
-          f"{tm['lateness_us']['p99']:.0f} us, compute p50/p99 {tm['compute_us']['p50']:.0f}/"
-          f"{tm['compute_us']['p99']:.0f} us, longest stall {tm['longest_stall_ms']:.1f} ms; "
-          f"incomplete sets {w['incomplete']}, bus load {w['bus_load']:.1f} %")
-    ls = out["can_lockstep"]
-    print(f"CAN link, lockstep: {ls['ticks_per_s']:.0f} ticks/s ({ls['us_per_tick']:.0f} us/tick)")
+    sc = load_scenario(resolve_scenario("case2"))
+    print(machine_state("before: "))
+    print(f"python-can {can.__version__}, virtual interface; lockstep plant={args.plant}")
+    rounds = Rounds()
+    frames_per_tick = []
+    lockstep_ticks(sc, 300, args.plant, True)  # warm-up (the FMU built and loaded once)
+    kinds = ("thread", "notifier", "inline")
+    for r in range(args.rounds):
+        parts = [(f"raw_{k}", lambda k=k: raw_echo(k, n)) for k in kinds]
+        parts += [(f"raw24_{k}", lambda k=k: raw_echo(k, n, 2, 4)) for k in kinds]
+        parts += [("lockstep_inline", lambda: lockstep_ticks(sc, n, args.plant, True)),
+                  ("lockstep_thread", lambda: lockstep_ticks(sc, n, args.plant, False))]
+        if r % 2:
+            parts.reverse()
+        for name, fn in parts:
+            out = fn()
+            if isinstance(out, tuple):
+                out, st = out
+                frames_per_tick.append((st["tx"] + st["rx"]) / n)
+            rounds.add(name, median(out) / 1e3)
+        d = rounds.data
+        base = min(d[f"raw_{k}"][-1] for k in kinds)
+        rounds.add("baseline", base)
+        rounds.add("ratio_inline", d["lockstep_inline"][-1] / base)
+        rounds.add("ratio_thread", d["lockstep_thread"][-1] / base)
+        rounds.add("ratio_inline_vs_raw_thread", d["lockstep_inline"][-1] / d["raw_thread"][-1])
+        rounds.add("ratio_inline_vs_raw24_inline", d["lockstep_inline"][-1] / d["raw24_inline"][-1])
+        rounds.add("inline_over_thread", d["lockstep_inline"][-1] / d["lockstep_thread"][-1])
+        print(f"round {r + 1}/{args.rounds} done ({machine_state()})", flush=True)
+    print(f"\n{n} samples per figure per round; the median of each round, then best / median "
+          f"of the rounds")
+    rounds.table([("raw_thread", "raw echo 1+1 frame, thread blocked in recv"),
+                  ("raw_notifier", "raw echo 1+1 frame, can.Notifier listener"),
+                  ("raw_inline", "raw echo 1+1 frame, inline (caller's thread)"),
+                  ("baseline", "baseline: fastest of the three, per round"),
+                  ("raw24_thread", "raw 2 out + 4 back, thread"),
+                  ("raw24_notifier", "raw 2 out + 4 back, notifier"),
+                  ("raw24_inline", "raw 2 out + 4 back, inline"),
+                  ("lockstep_inline", "CAN lockstep case 2, per tick, inline node"),
+                  ("lockstep_thread", "CAN lockstep case 2, per tick, node thread")], "us")
+    print()
+    rounds.table([("ratio_inline", "lockstep (inline) / baseline (aim <= 1.5)"),
+                  ("ratio_thread", "lockstep (node thread) / baseline"),
+                  ("ratio_inline_vs_raw_thread", "lockstep (inline) / raw thread echo"),
+                  ("ratio_inline_vs_raw24_inline", "lockstep (inline) / raw 2+4 inline"),
+                  ("inline_over_thread", "lockstep inline / lockstep node thread")], "x")
+    print(f"frames per lockstep tick (both directions): {median(frames_per_tick):.2f}")
+    wall = None
+    if args.wall_ticks:
+        wall = can_wall(sc, args.wall_ticks)
+        tm = wall["timing"]
+        print(f"\nwall loop, 1 kHz, {wall['ticks']} ticks (node thread, reference plant): "
+              f"command->feedback p50 {wall['latency_p50_us']:.0f} us, p99 "
+              f"{wall['latency_p99_us']:.0f} us; frames lost {wall['frames_lost']}, incomplete "
+              f"sets {wall['incomplete']}; missed deadlines {tm['missed_deadlines']} "
+              f"({100 * tm['missed_rate']:.2f} %); bus load {wall['bus_load_percent']:.1f} %")
+    print(machine_state("after:  "))
     if args.json:
-        Path(args.json).write_text(json.dumps(out, indent=2) + "\n", encoding="utf-8")
+        Path(args.json).write_text(json.dumps({"rounds": rounds.data, "wall": wall,
+                                               "frames_per_tick": frames_per_tick}, indent=1))
     return 0
 
 

@@ -100,6 +100,8 @@ class CanLink(Link):
         self._n_exchange = 0
         self._started = False
         self._node: Any = None
+        #: an inline simulated node's service call (see _start_node), else None
+        self._pump: Any = None
         self._node_stats: dict[str, int] | None = None
         self._proc: subprocess.Popen | None = None
         self._flog: _FrameLog | None = None
@@ -137,7 +139,15 @@ class CanLink(Link):
         if s.node == "thread":
             factory = make_plant_factory(s.plant, self.robot, self.initial, self.plant_config,
                                          self.rk4_step_s)
-            self._node = self.profile.make_sim(factory).start_thread()
+            sim = self.profile.make_sim(factory)
+            if (s.inline_node and s.interface == "virtual" and s.mode == "lockstep"
+                    and hasattr(sim, "pump")):
+                # the virtual bus lives in this process and lockstep waits for the answer
+                # anyway: serve the node on the caller's thread (after each send, before
+                # each receive), no thread hand-off per frame; the frames still cross the bus
+                self._node, self._pump = sim, sim.pump
+            else:
+                self._node = sim.start_thread()
         elif s.node == "process":
             if s.interface == "virtual":
                 raise LinkConfigError(
@@ -155,6 +165,8 @@ class CanLink(Link):
 
     # -- receive ------------------------------------------------------------------------------
     def _recv_one(self, timeout: float) -> bool:
+        if self._pump is not None:
+            self._pump()
         try:
             f = self._bus.recv(timeout)
         except can.CanError as exc:
@@ -285,6 +297,8 @@ class CanLink(Link):
                                      f"{self.dt_s!r} (the node steps by the dt it was started with)",
                                      t_s=self._t)
         self.profile.send_cycle(tau_left_nm, tau_right_nm)
+        if self._pump is not None:
+            self._pump()
         timeout = self.settings.response_timeout_s
         deadline = time.monotonic() + timeout
         recv, on_frame, mono = self._bus.recv, self._on_frame, time.monotonic
@@ -380,6 +394,9 @@ class CanLink(Link):
         finally:
             try:
                 if self._node is not None:
+                    if self._pump is not None:
+                        self._pump()  # an inline node takes the link's last frames first
+                        self._pump = None
                     self._node.stop()
                     self._node_stats = self._node.stats()
                     self._node = None

@@ -31,7 +31,6 @@ from .settings import (
     NMT_OPERATIONAL,
     NMT_PRE_OPERATIONAL,
     NMT_STOPPED,
-    PLANT_FAULT_FRAMES,
 )
 
 log = logging.getLogger(__name__)
@@ -74,14 +73,18 @@ class CanDriveNode:
         self.counts = collections.Counter()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
+        self._inline = False
+        self._next_hb = time.monotonic()
         self._closed = False
         p = self.proto
         self._id = {n: p.frame_id[n] for n in p.frame_id}
         self._m = p.msg
-        self._handlers = {p.frame_id["SYNC"]: self._on_sync, p.frame_id["TorqueCmd"]: self._on_torque,
-                          p.frame_id["PlantFaultMass"]: self._on_plant_fault,
-                          p.frame_id["PlantFaultLoss"]: self._on_plant_fault,
-                          p.frame_id["NodeCommand"]: self._on_command}
+        handlers = {"SYNC": self._on_sync, "TorqueCmd": self._on_torque,
+                    "PlantFaultMass": self._on_plant_fault, "PlantFaultLoss": self._on_plant_fault,
+                    "NodeCommand": self._on_command}
+        self._rx = {p.frame_id[n]: (n, p.msg[n].length, p.codec[n].decode, p.checks[n], h)
+                    for n, h in handlers.items()}
+        self._enc = {n: (p.frame_id[n], c.encode) for n, c in p.codec.items()}
 
     # lifecycle
     def start_thread(self) -> "CanDriveNode":
@@ -112,45 +115,20 @@ class CanDriveNode:
     def serve(self, duration_s: float | None = None) -> None:
         """Serve until :meth:`request_stop` (or ``duration_s``): the node's main loop."""
         recv = self.bus.recv
-        handlers = self._handlers
+        handle = self._handle
         end = None if duration_s is None else time.monotonic() + duration_s
-        next_hb = time.monotonic()
+        self._next_hb = time.monotonic()
         try:
             while not self._stop.is_set():
                 now = time.monotonic()
-                if now >= next_hb:
+                if now >= self._next_hb:
                     self._send_heartbeat()
-                    next_hb = now + self.heartbeat_period_s
+                    self._next_hb = now + self.heartbeat_period_s
                 if end is not None and now >= end:
                     break
-                msg = recv(min(0.1, max(0.0, next_hb - now)))
-                if msg is None:
-                    continue
-                self.counts["rx"] += 1
-                if msg.is_error_frame:
-                    self.counts["error_frames"] += 1
-                    self.fault_flags |= FAULT_ERROR_FRAME
-                    continue
-                h = None if (msg.is_extended_id or msg.is_remote_frame) else handlers.get(msg.arbitration_id)
-                if h is None:
-                    if msg.arbitration_id not in self.proto.name_of or msg.is_extended_id:
-                        self.counts["unknown_id"] += 1
-                    continue
-                name = self.proto.name_of[msg.arbitration_id]
-                m = self._m[name]
-                if len(msg.data) != m.length:
-                    self.counts["bad_length"] += 1
-                    self.fault_flags |= FAULT_BAD_FRAME
-                    continue
-                try:
-                    d = m.decode(msg.data, decode_choices=False)
-                except Exception:
-                    d = None
-                if d is None or not all(lo <= d[s] <= hi for s, lo, hi in self.proto.bounds[name]):
-                    self.counts["bad_payload"] += 1
-                    self.fault_flags |= FAULT_BAD_FRAME
-                    continue
-                h(name, d)
+                msg = recv(min(0.1, max(0.0, self._next_hb - now)))
+                if msg is not None:
+                    handle(msg)
         except can.CanError as exc:
             if not self._stop.is_set():
                 log.error("can drive node: bus failed: %s", exc)
@@ -158,24 +136,77 @@ class CanDriveNode:
             if self._thread is None:  # served in the caller's thread (a process node)
                 self._close()
 
+    def pump(self) -> None:
+        """Inline service (the link's thread, a virtual bus, lockstep): handle every frame
+        already queued on this node's bus and send a heartbeat when one is due; never
+        blocks. The node stays a peer on the bus: every frame still crosses python-can."""
+        if self._closed or self._stop.is_set():
+            return
+        self._inline = True
+        now = time.monotonic()
+        if now >= self._next_hb:
+            self._send_heartbeat()
+            self._next_hb = now + self.heartbeat_period_s
+        recv, handle = self.bus.recv, self._handle
+        try:
+            while (msg := recv(0.0)) is not None:
+                handle(msg)
+        except can.CanError as exc:
+            log.error("can drive node: bus failed: %s", exc)
+            self._stop.set()
+
+    def _handle(self, msg: can.Message) -> None:
+        """One received frame: count, check against the DBC (length, bounds), dispatch with
+        the values as a tuple in the message's signal order."""
+        counts = self.counts
+        counts["rx"] += 1
+        if msg.is_error_frame:
+            counts["error_frames"] += 1
+            self.fault_flags |= FAULT_ERROR_FRAME
+            return
+        spec = None if (msg.is_extended_id or msg.is_remote_frame) else self._rx.get(msg.arbitration_id)
+        if spec is None:
+            if msg.arbitration_id not in self.proto.name_of or msg.is_extended_id:
+                counts["unknown_id"] += 1
+            return
+        name, length, decode, checks, h = spec
+        if len(msg.data) != length:
+            counts["bad_length"] += 1
+            self.fault_flags |= FAULT_BAD_FRAME
+            return
+        try:
+            d = decode(msg.data)
+        except Exception:
+            d = None
+        if d is not None:
+            for i, lo, hi in checks:
+                if not lo <= d[i] <= hi:  # also NaN
+                    d = None
+                    break
+        if d is None:
+            counts["bad_payload"] += 1
+            self.fault_flags |= FAULT_BAD_FRAME
+            return
+        h(name, d)
+
     # frames
-    def _send(self, name: str, data: dict[str, Any]) -> None:
-        self.bus.send(can.Message(arbitration_id=self._id[name], is_extended_id=False,
-                                  data=self._m[name].encode(data, strict=False)))
+    def _send(self, name: str, *values: Any) -> None:
+        """One frame, the values in the message's signal order."""
+        fid, encode = self._enc[name]
+        self.bus.send(can.Message(arbitration_id=fid, is_extended_id=False, data=encode(*values)))
         self.counts["tx"] += 1
 
     def _send_heartbeat(self) -> None:
-        self._send("HeartbeatDrive", {
-            "nmt_state": self.state, "drive_mode": MODE_CODE[self.mode],
-            "fault_flags": self.fault_flags,
-            "plant_channels": channel_mask(self.plant.plant_channels),
-            "config_seq": self.config_seq})
+        # nmt_state, drive_mode, fault_flags, plant_channels, config_seq
+        self._send("HeartbeatDrive", self.state, MODE_CODE[self.mode], self.fault_flags,
+                   channel_mask(self.plant.plant_channels), self.config_seq)
 
-    def _on_command(self, _name: str, d: dict[str, Any]) -> None:
+    def _on_command(self, _name: str, d: tuple) -> None:
+        command, drive_mode, config_seq, dt_ns = d
         self.tau = [0.0, 0.0]
-        if d["command"] == CMD_START:
-            self.mode = "wall" if d["drive_mode"] == 1 else "lockstep"
-            self.dt_s = d["dt_ns"] / 1e9
+        if command == CMD_START:
+            self.mode = "wall" if drive_mode == 1 else "lockstep"
+            self.dt_s = dt_ns / 1e9
             self.fault_flags = 0
             try:
                 if self._plant_started:  # a fresh plant for every run
@@ -188,35 +219,35 @@ class CanDriveNode:
                 log.error("can drive node: plant start failed: %s", exc)
                 self.fault_flags |= FAULT_PLANT
                 self.state = NMT_STOPPED
-                self.config_seq = d["config_seq"]
+                self.config_seq = config_seq
                 self._send_heartbeat()
                 return
             self._angle = [0.0, 0.0]
             self._last_sync = 0
             self.state = NMT_OPERATIONAL
-            self.config_seq = d["config_seq"]
+            self.config_seq = config_seq
             self._send_heartbeat()
             self._answer(m, 0)
             self._last_step_ns = time.perf_counter_ns()
-        elif d["command"] == CMD_STOP:
+        elif command == CMD_STOP:
             self.state = NMT_STOPPED
-            self.config_seq = d["config_seq"]
+            self.config_seq = config_seq
             self._send_heartbeat()
 
-    def _on_torque(self, _name: str, d: dict[str, Any]) -> None:
-        self.tau = [d["tau_left_nm"], d["tau_right_nm"]]
+    def _on_torque(self, _name: str, d: tuple) -> None:
+        self.tau = [d[0], d[1]]  # tau_left_nm, tau_right_nm
 
-    def _on_plant_fault(self, name: str, d: dict[str, Any]) -> None:
+    def _on_plant_fault(self, name: str, d: tuple) -> None:
         offered = self.plant.plant_channels
-        for ch in PLANT_FAULT_FRAMES[name]:
-            if ch in offered and self._pf.get(ch) != d[ch]:
-                self.plant.set_plant_input(ch, d[ch])
-                self._pf[ch] = d[ch]
+        for ch, v in zip(self.proto.codec[name].names, d):
+            if ch in offered and self._pf.get(ch) != v:
+                self.plant.set_plant_input(ch, v)
+                self._pf[ch] = v
 
-    def _on_sync(self, _name: str, d: dict[str, Any]) -> None:
+    def _on_sync(self, _name: str, d: tuple) -> None:
         if self.state != NMT_OPERATIONAL:
             return
-        c = d["sync_counter"]
+        c = d[0]  # sync_counter
         if self._last_sync is not None and (c - self._last_sync) & 0xFF != 1:
             self.counts["sync_gaps"] += 1
             self.fault_flags |= FAULT_SYNC_GAP
@@ -233,7 +264,7 @@ class CanDriveNode:
             h = h_ns / 1e9
         try:
             m = self.plant.exchange(self.tau[0], self.tau[1], h)
-            if not all(math.isfinite(v) for v in m):
+            if not all(map(math.isfinite, m)):
                 raise ValueError(f"non-finite measurement {tuple(m)}")
         except Exception as exc:
             log.error("can drive node: plant step failed: %s", exc)
@@ -251,12 +282,11 @@ class CanDriveNode:
         k = self.counts_per_rev / (2.0 * math.pi)
         el = (int(round(self._angle[0] * k)) + 0x8000) % 0x10000 - 0x8000
         er = (int(round(self._angle[1] * k)) + 0x8000) % 0x10000 - 0x8000
-        self._send("WheelFbLeft", {"wheel_left_radps": m.wheel_left_radps,
-                                   "encoder_left_counts": el, "counter_left": c})
-        self._send("WheelFbRight", {"wheel_right_radps": m.wheel_right_radps,
-                                    "encoder_right_counts": er, "counter_right": c})
-        self._send("PoseXY", {"x_m": m.x_m, "y_m": m.y_m})
-        self._send("PoseTheta", {"theta_rad": m.theta_rad, "pose_counter": c})
+        send = self._send
+        send("WheelFbLeft", m.wheel_left_radps, el, c)
+        send("WheelFbRight", m.wheel_right_radps, er, c)
+        send("PoseXY", m.x_m, m.y_m)
+        send("PoseTheta", m.theta_rad, c)
 
     def stats(self) -> dict[str, int]:
         return dict(self.counts)

@@ -1,5 +1,6 @@
 """The ``wmr`` protocol: ``configs/can/wmr.dbc`` with frame ids remapped to the configured node
-ids, all encoding and decoding through cantools."""
+ids. Frames are encoded and decoded as cantools does it: per tick through the struct codecs
+of :mod:`.codec` (checked against cantools when built), elsewhere through cantools itself."""
 
 from __future__ import annotations
 
@@ -12,6 +13,7 @@ import cantools
 
 from wmr_hil.exceptions import LinkConfigError
 
+from .codec import codec_for
 from .settings import CYCLE_RX, CYCLE_TX, DEFAULT_DBC, NODE_OF, PLANT_FAULT_FRAMES
 
 # -- the protocol -----------------------------------------------------------------------------
@@ -48,6 +50,12 @@ class Protocol:
         self.name_of = {f: n for n, f in self.frame_id.items()}
         #: per message: (name, minimum, maximum) of every signal with bounds
         self.bounds = {n: tuple((s.name, s.minimum, s.maximum) for s in m.signals
+                                if s.minimum is not None and s.maximum is not None)
+                       for n, m in self.msg.items()}
+        #: per message: the codec (values as tuples in signal order) and the bounds checks
+        #: as (index in that tuple, minimum, maximum)
+        self.codec = {n: codec_for(m) for n, m in self.msg.items()}
+        self.checks = {n: tuple((i, s.minimum, s.maximum) for i, s in enumerate(m.signals)
                                 if s.minimum is not None and s.maximum is not None)
                        for n, m in self.msg.items()}
 

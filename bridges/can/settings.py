@@ -66,6 +66,8 @@ class CanSettings:
     load_warn: float = 0.70
     load_refuse: float = 1.00
     latency_samples: int = 65536
+    #: node = "thread" on a virtual bus in lockstep: serve the node on the caller's thread
+    inline_node: bool = True
     heartbeat_hz: float = 10.0
     counts_per_rev: int = 4096
     max_wall_step_s: float = 0.05
@@ -81,7 +83,7 @@ _TOML_KEYS = {
     ("nodes", "drive"): "drive_node_id", ("nodes", "localisation"): "localisation_node_id",
     **{("link", k): k for k in ("profile", "mode", "node", "plant", "response_timeout_s", "start_timeout_s",
                                 "stale_after_s", "state_check_every", "load_warn", "load_refuse",
-                                "latency_samples")},
+                                "latency_samples", "inline_node")},
     **{("node", k): k for k in ("heartbeat_hz", "counts_per_rev", "max_wall_step_s")},
 }
 _FIELD_WHERE = {v: f"{s}.{k}" for (s, k), v in _TOML_KEYS.items()}
@@ -129,6 +131,10 @@ def load_settings(path: str | Path | None = None, **overrides: Any) -> CanSettin
                 val = str(val)
             if not isinstance(val, str) or not val:
                 problems.append(f"{where}: expected a non-empty string, got {val!r}")
+                continue
+        elif t == "bool":
+            if not isinstance(val, bool):
+                problems.append(f"{where}: expected true or false, got {val!r}")
                 continue
         elif t == "int":
             if isinstance(val, bool) or not isinstance(val, int):

@@ -55,8 +55,9 @@ class WmrProfile(DriveProfile):
         self._sync_payload = [p.msg["SYNC"].encode({"sync_counter": c}) for c in range(256)]
         kinds = {"WheelFbLeft": _K_FBL, "WheelFbRight": _K_FBR, "PoseXY": _K_PXY,
                  "PoseTheta": _K_PTH, "HeartbeatDrive": _K_HB}
-        self._rx_spec = {p.frame_id[n]: (k, p.msg[n], p.msg[n].length, p.bounds[n])
+        self._rx_spec = {p.frame_id[n]: (k, p.codec[n].decode, p.msg[n].length, p.checks[n])
                          for n, k in kinds.items()}
+        self._hb_names = p.codec["HeartbeatDrive"].names
         self._name_of = p.name_of
         self._cycle = 0
         self._expect: int | None = None
@@ -69,6 +70,10 @@ class WmrProfile(DriveProfile):
         self._acked = False
         self._started = False
         self._torque_msg = p.msg["TorqueCmd"]
+        self._torque_encode = p.codec["TorqueCmd"].encode
+        # (frame id, encode, channels in the message's signal order) per plant-fault frame
+        self._pf_frames = [(p.frame_id[n], p.codec[n].encode, p.codec[n].names)
+                           for n in PLANT_FAULT_FRAMES]
         self._torque_id = p.frame_id["TorqueCmd"]
         self._sync_id = p.frame_id["SYNC"]
         self._lockstep = s.mode == "lockstep"
@@ -138,9 +143,11 @@ class WmrProfile(DriveProfile):
     def send_cycle(self, tau_left_nm: float, tau_right_nm: float) -> None:
         lk = self.link
         if self._pf_dirty:
-            for frame, chans in PLANT_FAULT_FRAMES.items():
+            for fid, encode, chans in self._pf_frames:
                 if self._pf_dirty.intersection(chans):
-                    self._send_named(frame, {c: self._pf_values[c] for c in chans})
+                    pf = self._pf_values
+                    lk._send(can.Message(arbitration_id=fid, is_extended_id=False,
+                                         data=encode(*[pf[c] for c in chans]), is_rx=False))
             self._pf_dirty.clear()
         if not (math.isfinite(tau_left_nm) and math.isfinite(tau_right_nm)):
             lk.counts["nonfinite_commands"] += 1  # brake rather than send NaN to a drive
@@ -151,9 +158,7 @@ class WmrProfile(DriveProfile):
         self._tx_wall[c] = time.time()
         send = lk._send
         send(can.Message(arbitration_id=self._torque_id, is_extended_id=False,
-                         data=self._torque_msg.encode({"tau_left_nm": tau_left_nm,
-                                                       "tau_right_nm": tau_right_nm}, strict=False),
-                         is_rx=False))
+                         data=self._torque_encode(tau_left_nm, tau_right_nm), is_rx=False))
         send(can.Message(arbitration_id=self._sync_id, is_extended_id=False,
                          data=self._sync_payload[c], is_rx=False))
 
@@ -166,36 +171,33 @@ class WmrProfile(DriveProfile):
             else:
                 counts["unknown_id"] += 1
             return False
-        kind, msg, length, bounds = spec
+        kind, decode, length, checks = spec
         data = f.data
         if len(data) != length:
             counts["bad_length"] += 1
             return False
         try:
-            d = msg.decode(data, decode_choices=False)
+            d = decode(data)  # a tuple in the message's signal order (see the DBC)
         except Exception:
             counts["bad_payload"] += 1
             return False
-        for s, lo, hi in bounds:
-            if not lo <= d[s] <= hi:  # also NaN
+        for i, lo, hi in checks:
+            if not lo <= d[i] <= hi:  # also NaN
                 counts["bad_payload"] += 1
                 return False
         slots = self._slots
         if kind == _K_PXY:
-            slots[_K_PXY] = (d["x_m"], d["y_m"])
+            slots[_K_PXY] = d  # x_m, y_m
             return False
         if kind == _K_HB:
-            self._on_heartbeat(d)
+            self._on_heartbeat(dict(zip(self._hb_names, d)))
             return False
-        if kind == _K_FBL:
-            c = d["counter_left"]
-            val = (c, d["wheel_left_radps"], d["encoder_left_counts"])
-        elif kind == _K_FBR:
-            c = d["counter_right"]
-            val = (c, d["wheel_right_radps"], d["encoder_right_counts"])
+        if kind == _K_PTH:
+            c = d[1]  # theta_rad, pose_counter
+            val = (c, d[0])
         else:
-            c = d["pose_counter"]
-            val = (c, d["theta_rad"])
+            c = d[2]  # wheel_*_radps, encoder_*_counts, counter_*
+            val = (c, d[0], d[1])
         exp = self._expect
         if exp is not None:
             if c != exp:
