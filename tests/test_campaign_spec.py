@@ -223,6 +223,14 @@ def test_unknown_campaign_and_bad_flags_exit_2(tmp_path):
         load_campaign(tmp_path)
 
 
+def test_dry_run_lists_the_runs_and_runs_nothing(tmp_path):
+    code, out, err = run_cli("campaign", "smoke", "--dry-run", "--out", str(tmp_path / "o"))
+    assert code == 0, err
+    assert "campaign smoke: valid; 20 run(s)" in out and "faults[1].value" in out
+    assert len([line for line in out.splitlines() if line.startswith("  ")]) == 10
+    assert not (tmp_path / "o").exists()
+
+
 def test_shipped_campaigns_are_valid():
     smoke, sweep = load_campaign(SMOKE), load_campaign(SWEEP)
     assert len(smoke.variants) == 20

@@ -51,6 +51,7 @@ def _scheduler(text: str) -> str:
 
 
 def cmd_campaign(args: argparse.Namespace) -> int:
+    args.dry_run_show = 10
     if args.file == "report" and not Path("report").is_file():
         return cmd_report(args)
     if args.dir is not None:
@@ -64,6 +65,16 @@ def cmd_campaign(args: argparse.Namespace) -> int:
 
     campaign = load_campaign(resolve_campaign(args.file))
     out = Path(args.out) if args.out else Path("runs") / f"campaign-{campaign.name}"
+    if args.dry_run:
+        n = len(campaign.variants)
+        print(f"campaign {campaign.name}: valid; {n} run(s) "
+              f"({', '.join(campaign.swept) or 'nothing'} swept; {campaign.duplicates} duplicate(s) "
+              f"dropped), rows to {out}")
+        for v in campaign.variants[:args.dry_run_show]:
+            print(f"  {v['run_id']}  {v['scenario']} {v['controller']} {v['plant']} seed {v['seed']} "
+                  + " ".join(f"{k}={val!r}" for k, val in v["overrides"].items() if k != "seed")
+                  + " ".join(f" gains.{k}={val!r}" for k, val in v["gains"].items()))
+        return 0
     if campaign.duplicates:
         print(f"campaign {campaign.name}: {campaign.duplicates} variant(s) repeat another's "
               "parameters and run once", file=sys.stderr)
@@ -72,8 +83,9 @@ def cmd_campaign(args: argparse.Namespace) -> int:
                            dashboard=not args.no_dashboard)
     c = outcome.counts
     ran = sum(c.values())
-    rate = ran / outcome.elapsed_s * 60 if outcome.elapsed_s > 0 else 0.0
-    print(f"campaign {campaign.name}: {ran} run(s) in {outcome.elapsed_s:.1f} s ({rate:.1f} runs/min): "
+    rate = ran / outcome.running_s * 60 if outcome.running_s > 0 else 0.0
+    print(f"campaign {campaign.name}: {ran} run(s) in {outcome.elapsed_s:.1f} s ({rate:.1f} runs/min "
+          f"after {outcome.cluster_start_s:.1f} s of cluster start): "
           f"{c.get('ok', 0)} ok, {c.get('stopped', 0)} stopped, {c.get('error', 0)} raised, "
           f"{c.get('crashed', 0)} crashed; {outcome.skipped} done before; rows in {out}")
     if not outcome.complete:
@@ -117,6 +129,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--resume", action="store_true", help="run only the runs that have no row in --out")
     p.add_argument("--format", choices=("parquet", "csv"), help="rows as parquet parts or CSV "
                                                                  "(default: the campaign file's)")
+    p.add_argument("--dry-run", action="store_true",
+                   help="validate and list the runs (the first 10), run nothing")
     p.add_argument("--no-progress", action="store_true", help="no progress bar or lines")
     p.add_argument("--no-dashboard", action="store_true", help="embedded cluster without dashboard")
     p.add_argument("--plots", metavar="DIR", help="(report) PNG folder (default: DIR/report)")

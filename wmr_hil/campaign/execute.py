@@ -109,6 +109,9 @@ class Outcome:
     elapsed_s: float = 0.0
     dashboard: str | None = None
     workers: int = 0
+    #: starting (or connecting to) the cluster, and from the first submission to the last row [s]
+    cluster_start_s: float = 0.0
+    running_s: float = 0.0
 
     @property
     def complete(self) -> bool:
@@ -141,7 +144,7 @@ def _start_cluster(campaign: Any, workers: int | None, scheduler: str | None, da
         cluster = distributed.LocalCluster(
             n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
             dashboard_address="127.0.0.1:0", scheduler_kwargs={"dashboard": dashboard},
-            silence_logs=logging.ERROR)
+            silence_logs=logging.CRITICAL)
         try:
             client = distributed.Client(cluster)
         except BaseException:
@@ -195,7 +198,9 @@ def _run(campaign: Any, store: ResultStore, outcome: Outcome, resume: bool, work
 def _execute(campaign: Any, store: ResultStore, pending: list[dict[str, Any]], outcome: Outcome,
              workers: int | None, scheduler: str | None, progress: bool, dashboard: bool,
              stream: TextIO, stop: StopSignals) -> Outcome:
+    t0 = time.monotonic()
     cluster, client = _start_cluster(campaign, workers, scheduler, dashboard, len(pending))
+    outcome.cluster_start_s = time.monotonic() - t0
     bar = None
     remaining: dict[str, Any] = {}
     try:
@@ -224,6 +229,7 @@ def _execute(campaign: Any, store: ResultStore, pending: list[dict[str, Any]], o
             outcome.interrupted = True
             outcome.missing = len(pending)
             return outcome
+        t_run = time.monotonic()
         futures = client.map(run_variant, pending, key=keys, retries=0)
         remaining = {f.key: f for f in futures}
         ac = as_completed(futures, with_results=True, raise_errors=False)
@@ -258,6 +264,7 @@ def _execute(campaign: Any, store: ResultStore, pending: list[dict[str, Any]], o
             store.append(row)
             outcome.counts[row["status"]] = outcome.counts.get(row["status"], 0) + 1
             bar.update(row["status"])
+        outcome.running_s = time.monotonic() - t_run
         outcome.missing = len(remaining)
     finally:
         # a second Ctrl-C only sets the flag again: it does not cut the clean-up short
