@@ -145,3 +145,23 @@ def test_report_table_and_plots(tmp_path, smoke, smoke_rows):
     for n in names:
         data = (out / "report" / n).read_bytes()
         assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 10_000
+
+
+def test_each_worker_thread_has_its_own_pool(smoke):
+    import threading
+
+    from wmr_hil.campaign.task import close_process_pools, process_pool
+
+    pools = {}
+
+    def grab(name):
+        pools[name] = process_pool()
+
+    threads = [threading.Thread(target=grab, args=(i,)) for i in range(2)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert pools[0] is not pools[1] and process_pool() is process_pool()
+    assert process_pool(reuse=False) is not process_pool()
+    close_process_pools()

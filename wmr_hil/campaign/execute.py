@@ -13,8 +13,9 @@ Failures:
   times; then dask reports ``KilledWorker`` and the row says ``crashed``. The embedded
   cluster sends each worker one run at a time (``worker-saturation`` 1.0), so a crash
   counts against the run that caused it and no other;
-- Ctrl-C (SIGINT) stops: finished rows are written, unfinished runs are cancelled and
-  have no row (``--resume`` runs them).
+- Ctrl-C (SIGINT) or SIGTERM stops (:class:`~wmr_hil.stopping.StopSignals`, checked
+  between rows, so a stop never lands in the middle of writing one): finished rows are
+  written, unfinished runs are cancelled and have no row (``--resume`` runs them).
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from ..exceptions import WmrHilError
+from ..stopping import StopSignals
 from .progress import Progress
 from .store import ResultStore
 from .task import STATUS_CRASHED, STATUS_ERROR, close_process_pools, failed_row, run_variant
@@ -37,28 +39,6 @@ from .task import STATUS_CRASHED, STATUS_ERROR, close_process_pools, failed_row,
 PLUGIN_NAME = "wmr-hil-campaign"
 #: how often the campaign looks for finished runs and for a stop request [s]
 POLL_S = 0.05
-
-
-class StopSignals:
-    """SIGINT / SIGTERM -> ``reason`` (checked between runs), so a stop never lands in the
-    middle of writing a row; the old handlers come back afterwards. Main thread only."""
-
-    def __init__(self):
-        self.reason: str | None = None
-        self._old: dict[int, Any] = {}
-
-    def _handler(self, signum: int, frame: Any) -> None:
-        self.reason = f"stopped by {signal.Signals(signum).name}"
-
-    def __enter__(self) -> "StopSignals":
-        if threading.current_thread() is threading.main_thread():
-            for sig in (signal.SIGINT, signal.SIGTERM):
-                self._old[sig] = signal.signal(sig, self._handler)
-        return self
-
-    def __exit__(self, *exc: Any) -> None:
-        for sig, old in self._old.items():
-            signal.signal(sig, old)
 
 
 class CampaignError(WmrHilError):

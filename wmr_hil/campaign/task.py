@@ -13,6 +13,7 @@ import datetime as _dt
 import json
 import math
 import os
+import threading
 import time
 from typing import Any
 
@@ -69,14 +70,17 @@ class LinkPool:
             link.close()  # type: ignore[attr-defined]
 
 
-_POOLS: dict[bool, LinkPool] = {}
+_POOLS: dict[tuple[int, bool], LinkPool] = {}
 
 
 def process_pool(reuse: bool = True) -> LinkPool:
-    """This process's pool (a Dask worker process keeps it between tasks)."""
-    if reuse not in _POOLS:
-        _POOLS[reuse] = LinkPool(reuse)
-    return _POOLS[reuse]
+    """This worker thread's pool (a Dask worker process keeps it between tasks). One per
+    thread: a worker with several threads runs several variants at once, and a plant
+    instance serves one run at a time."""
+    key = (threading.get_ident(), reuse)
+    if key not in _POOLS:
+        _POOLS[key] = LinkPool(reuse)
+    return _POOLS[key]
 
 
 def close_process_pools() -> None:
