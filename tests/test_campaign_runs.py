@@ -109,6 +109,26 @@ def test_store_appends_rows_and_resume_skips_done_ones(tmp_path, smoke, smoke_ro
     assert [r["run_id"] for r in read_rows(out)] == [r["run_id"] for r in smoke_rows]
 
 
+def test_a_row_cut_short_by_a_hard_kill_is_no_row(tmp_path, smoke, smoke_rows):
+    out = tmp_path / "csv"
+    st = ResultStore(out, smoke, "csv")
+    for r in smoke_rows[:3]:
+        st.append(r)
+    st.close()
+    with open(out / "runs.csv", "a") as f:
+        f.write(smoke_rows[3]["run_id"] + ",scenarios/smoke_base.toml,pid,refer")  # SIGKILL here
+    assert [r["run_id"] for r in read_rows(out)] == [r["run_id"] for r in smoke_rows[:3]]
+    st = ResultStore(out, smoke, None, resume=True)
+    st.append(smoke_rows[3])
+    st.close()
+    assert [r["run_id"] for r in read_rows(out)] == [r["run_id"] for r in smoke_rows[:4]]
+    out = tmp_path / "pq"
+    ResultStore(out, smoke).close()
+    (out / "rows" / "part-000-00009.parquet.tmp").write_bytes(b"PAR1 half")
+    ResultStore(out, smoke, resume=True).close()
+    assert not list((out / "rows").glob("*.tmp")) and read_rows(out) == []
+
+
 def test_resume_refuses_another_campaign_file(tmp_path, smoke, smoke_rows):
     out = tmp_path / "out"
     ResultStore(out, smoke).close()
@@ -153,9 +173,11 @@ def test_each_worker_thread_has_its_own_pool(smoke):
     from wmr_hil.campaign.task import close_process_pools, process_pool
 
     pools = {}
+    both = threading.Barrier(2)
 
     def grab(name):
         pools[name] = process_pool()
+        both.wait(timeout=10)  # both threads alive at once, as a worker's threads are
 
     threads = [threading.Thread(target=grab, args=(i,)) for i in range(2)]
     for t in threads:

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import csv
 import datetime as _dt
+import io
 import json
 import os
 import platform
@@ -102,7 +103,11 @@ def read_rows(out: str | Path) -> list[dict[str, Any]]:
             rows += pq.read_table(part).to_pylist()
     if (out / ROWS_CSV).is_file():
         with open(out / ROWS_CSV, newline="", encoding="utf-8") as f:
-            rows += [{k: _parse(v) for k, v in r.items()} for r in csv.DictReader(f)]
+            text = f.read()
+        if not text.endswith("\n"):  # a line cut short by a hard kill is not a row
+            text = text[:text.rfind("\n") + 1]
+        rows += [{k: _parse(v) for k, v in r.items()} for r in csv.DictReader(io.StringIO(text, newline=""))
+                 if None not in r.values() and None not in r]
     by_id: dict[str, dict[str, Any]] = {}
     for r in rows:
         by_id.pop(r["run_id"], None)
@@ -118,6 +123,13 @@ def read_manifest(out: str | Path) -> dict[str, Any]:
         raise ConfigError(f"{str(out)!r}: not a campaign results folder (no {MANIFEST})") from None
     except json.JSONDecodeError as exc:
         raise ConfigError(f"{p}: not valid JSON: {exc}") from None
+
+
+def _drop_partial_line(path: Path) -> None:
+    with open(path, "rb+") as f:
+        data = f.read()
+        if data and not data.endswith(b"\n"):
+            f.truncate(data.rfind(b"\n") + 1)
 
 
 class ResultStore:
@@ -166,6 +178,8 @@ class ResultStore:
         self.record_versions(None)
         if self.format == "csv":
             new = not (self.out / ROWS_CSV).exists()
+            if not new:  # a line a hard kill cut short goes: the run has no row, it runs again
+                _drop_partial_line(self.out / ROWS_CSV)
             self._csv_file = open(self.out / ROWS_CSV, "a", newline="", encoding="utf-8")
             self._csv = csv.DictWriter(self._csv_file, fieldnames=self.columns, extrasaction="ignore",
                                        restval="")
@@ -174,6 +188,8 @@ class ResultStore:
                 self._csv_file.flush()
         else:
             (self.out / ROWS_DIR).mkdir(exist_ok=True)
+            for tmp in (self.out / ROWS_DIR).glob("*.tmp"):  # a part a hard kill left unfinished
+                tmp.unlink()
 
     def _check_same(self, fmt: str | None) -> None:
         m, c = self.manifest, self.campaign

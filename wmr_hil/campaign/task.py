@@ -70,23 +70,31 @@ class LinkPool:
             link.close()  # type: ignore[attr-defined]
 
 
-_POOLS: dict[tuple[int, bool], LinkPool] = {}
+_LOCAL = threading.local()
+_ALL: list[LinkPool] = []
+_ALL_LOCK = threading.Lock()
 
 
 def process_pool(reuse: bool = True) -> LinkPool:
     """This worker thread's pool (a Dask worker process keeps it between tasks). One per
     thread: a worker with several threads runs several variants at once, and a plant
     instance serves one run at a time."""
-    key = (threading.get_ident(), reuse)
-    if key not in _POOLS:
-        _POOLS[key] = LinkPool(reuse)
-    return _POOLS[key]
+    pools = _LOCAL.__dict__.setdefault("pools", {})
+    if reuse not in pools:
+        pools[reuse] = LinkPool(reuse)
+        with _ALL_LOCK:
+            _ALL.append(pools[reuse])
+    return pools[reuse]
 
 
 def close_process_pools() -> None:
-    for pool in list(_POOLS.values()):
+    """Free every kept instance of this process (the worker is closing)."""
+    with _ALL_LOCK:
+        pools = list(_ALL)
+        _ALL.clear()
+    for pool in pools:
         pool.close()
-    _POOLS.clear()
+    _LOCAL.__dict__.pop("pools", None)
 
 
 def _scalar(v: Any) -> Any:
