@@ -154,6 +154,15 @@ for cid, dbc, frag in (("foreign", "foreign.dbc", "lacks message"), ("binary", "
     edit(f"bus.dbc-{cid}", "can/can.toml", 'dbc = "wmr.dbc"', f'dbc = "{dbc}"', f"can/dbc_{cid}.toml",
          RUN[:2] + ["--plant", "can", "--link-config", "{F}"], frag)
 
+FMU_KINDS = {  # broken FMU -> a fragment of the refusal
+    "folder": "not found", "text": "not a ZIP", "empty": "not a ZIP", "truncated": "not a ZIP",
+    "no-model-description": "modelDescription", "fmi1": "FMI 1.0", "model-exchange-only": "Model Exchange",
+    "wrong-platform": "no binary for this platform", "bad-binary": "cannot load"}
+for kind, frag in FMU_KINDS.items():
+    edit(f"fmu.{kind}", "plants/wmr_plant_fmi2.toml", 'path = "builtin:wmr_plant"',
+         f'path = "../fmus_bad/{kind}.fmu"', f"plants/bad_{kind}.toml",
+         RUN[:2] + ["--plant", "fmu", "--plant-config", "{F}"], "fmu.path", f"bad_{kind}.toml", frag)
+
 # -- 3. files: a folder, binary, non-UTF-8, empty, blank, invalid TOML, unreadable, missing ---
 FILE_KINDS = ("missing", "folder", "binary", "latin1", "empty", "blank", "badtoml", "unreadable")
 FILE_FLAGS = {  # target -> argv with {X} the broken file
@@ -279,7 +288,44 @@ def tree(tmp_path_factory):
             _write_kind(t / "files" / f"{target}_{kind}.toml", kind,
                         good=(t / "robot.toml").read_text())
     _write_kind(t / "files" / "rec_ok.csv", "ok")
+    _broken_fmus(t / "fmus_bad")
     return t
+
+
+def _broken_fmus(d: Path) -> None:
+    """Each way an FMU can be unusable, made from our own FMI 2.0 plant FMU."""
+    import zipfile
+
+    from wmr_hil.fmubuild import ensure_fmu
+    good = ensure_fmu("2.0")
+    d.mkdir()
+    (d / "folder.fmu").mkdir()
+    (d / "text.fmu").write_text("this is not an FMU\n")
+    (d / "empty.fmu").write_bytes(b"")
+    raw = good.read_bytes()
+    (d / "truncated.fmu").write_bytes(raw[: len(raw) // 2])
+    with zipfile.ZipFile(good) as zf:
+        members = {n: zf.read(n) for n in zf.namelist()}
+    md = members["modelDescription.xml"].decode()
+
+    def write(name: str, files: dict[str, bytes]) -> None:
+        with zipfile.ZipFile(d / name, "w") as zf:
+            for n, b in files.items():
+                zf.writestr(n, b)
+
+    write("no-model-description.fmu", {k: v for k, v in members.items() if k != "modelDescription.xml"})
+    fmi1 = ('<?xml version="1.0" encoding="UTF-8"?>\n<fmiModelDescription fmiVersion="1.0" '
+            'modelName="wmr_plant" modelIdentifier="wmr_plant" guid="{0}" '
+            'numberOfContinuousStates="0" numberOfEventIndicators="0">\n<ModelVariables/>\n'
+            '<Implementation><CoSimulation_StandAlone><Capabilities/></CoSimulation_StandAlone>'
+            '</Implementation>\n</fmiModelDescription>\n')
+    write("fmi1.fmu", dict(members, **{"modelDescription.xml": fmi1.encode()}))
+    me = md.replace("<CoSimulation", "<ModelExchange").replace("</CoSimulation>", "</ModelExchange>")
+    write("model-exchange-only.fmu", dict(members, **{"modelDescription.xml": me.encode()}))
+    write("wrong-platform.fmu", {k.replace("binaries/linux64/", "binaries/win64/").replace(".so", ".dll"): v
+                                 for k, v in members.items()})
+    write("bad-binary.fmu", {k: (b"\x7fELF garbage" if k.startswith("binaries/") else v)
+                             for k, v in members.items()})
 
 
 @pytest.fixture
@@ -309,8 +355,8 @@ def test_bad_input_exits_2_naming_it(tree, unreadable, cid, argv, frags):
 def test_the_catalogue_is_large_enough():
     cats = {c[0].split(".")[0].split("-")[0] for c in CASES}
     assert len(CASES) >= 200, len(CASES)
-    assert {"num", "robot", "controllers", "scenario", "can", "bus", "file", "out", "flag",
-            "bridge"} <= cats, cats
+    assert {"num", "robot", "controllers", "scenario", "can", "bus", "fmu", "file", "out",
+            "flag", "bridge"} <= cats, cats
 
 
 # -- real processes: nothing reaches stderr as a traceback -----------------------------------
