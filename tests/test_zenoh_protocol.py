@@ -52,25 +52,42 @@ def test_roundtrips_are_bit_exact():
     assert zb.decode(zb.encode_start(0, "wall", 1e-3)) == (zb.T_START, 0, ("wall", 1e-3))
     assert zb.decode(zb.encode_stop(9)) == (zb.T_STOP, 9, None)
     assert zb.decode(zb.encode_error(9, "boom")) == (zb.T_ERROR, 9, "boom")
-    # sizes documented in docs/zenoh.md
-    assert len(zb.encode_state(0, m)) == 74
-    assert len(zb.encode_cmd(0, 0, 0)) == 26
-    assert len(zb.encode_cmd(0, 0, 0, faults)) == 27 + 2 * 9
-    assert len(zb.encode_sync(0, 1e-3, 0, 0)) == 35
-    assert len(zb.encode_sync(0, 1e-3, 0, 0, faults)) == 35 + 2 * 9
+    # sizes documented in docs/zenoh.md (an 18-byte header: version, type, seq, session)
+    assert len(zb.encode_state(0, m)) == 82
+    assert len(zb.encode_cmd(0, 0, 0)) == 34
+    assert len(zb.encode_cmd(0, 0, 0, faults)) == 35 + 2 * 9
+    assert len(zb.encode_sync(0, 1e-3, 0, 0)) == 43
+    assert len(zb.encode_sync(0, 1e-3, 0, 0, faults)) == 43 + 2 * 9
+
+
+def test_every_message_carries_its_session():
+    sid = 0xDEADBEEF12345678
+    m = Measurement(0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0)
+    for buf in (zb.encode_state(1, m, sid), zb.encode_sync(2, 1e-3, 0, 0, (), sid),
+                zb.encode_sync(2, 1e-3, 0, 0, [("v_loss_frac", 0.1)], sid),
+                zb.encode_cmd(3, 1, 2, (), sid), zb.encode_faults(4, [("delta_mass_kg", 1.0)], sid),
+                zb.encode_start(0, "lockstep", 1e-3, sid), zb.encode_stop(5, sid),
+                zb.encode_error(6, "x", sid)):
+        zb.decode(buf)  # well formed
+        assert wire.session_of(buf) == sid and buf[wire.SESSION_SLICE] == wire.session_bytes(sid)
+    state = zb.encode_state(9, m, sid)
+    assert wire.state_seq(state, wire.session_bytes(sid)) == 9
+    assert wire.state_seq(state, wire.session_bytes(sid + 1)) == -1  # another session's
+    assert wire.new_session() != wire.new_session() and wire.new_session() != 0
 
 
 @pytest.mark.parametrize("buf, why", [
     (b"", "shorter than"),
-    (b"\x01\x04" + bytes(8), "STATE must be 74"),
-    (b"\x02\x04" + bytes(72), "version 2"),
-    (b"\x01\x63" + bytes(8), "unknown message type 99"),
-    (zb.encode_cmd(1, 0, 0)[:-1], "CMD must be 26"),
-    (zb.encode_cmd(1, 0, 0, [("v_loss_frac", 1.0)])[:-3], "need 36 bytes"),
+    (b"\x02\x04" + bytes(8), "shorter than the 18-byte header"),
+    (b"\x02\x04" + bytes(16), "STATE must be 82"),
+    (b"\x01\x04" + bytes(72), "version 1"),
+    (b"\x02\x63" + bytes(16), "unknown message type 99"),
+    (zb.encode_cmd(1, 0, 0)[:-1], "CMD must be 34"),
+    (zb.encode_cmd(1, 0, 0, [("v_loss_frac", 1.0)])[:-3], "need 44 bytes"),
     (zb.encode_sync(1, 1e-3, 0, 0, [("v_loss_frac", 1.0)])[:-1], "need"),
     (zb.encode_sync(1, 1e-3, 0, 0)[:-1], "SYNC must be"),
-    (zb._SYNC.pack(1, zb.T_SYNC, 1, 1e-3, 0, 0, 1) + zb._ITEM.pack(42, 0.0), "channel id 42"),
-    (zb._START.pack(1, zb.T_START, 0, 7, 1e-3), "mode id 7"),
+    (zb._SYNC.pack(2, zb.T_SYNC, 1, 5, 1e-3, 0, 0, 1) + zb._ITEM.pack(42, 0.0), "channel id 42"),
+    (zb._START.pack(2, zb.T_START, 0, 5, 7, 1e-3), "mode id 7"),
 ])
 def test_malformed_payloads_raise_malformed(buf, why):
     with pytest.raises(zb.MalformedPayload, match=why):
@@ -115,7 +132,7 @@ def test_low_latency_with_qos_is_refused_naming_both_fields(tmp_path):
 def test_sync_with_k_plant_inputs_roundtrips_and_equals_item_by_item(k):
     faults = [(n, 0.1 * (i + 1)) for i, n in enumerate(zb.CHANNEL_IDS)][:k]
     buf = zb.encode_sync(11, 1e-3, 0.5, -0.5, faults)
-    by_item = zb._SYNC.pack(1, zb.T_SYNC, 11, 1e-3, 0.5, -0.5, k) + b"".join(
+    by_item = zb._SYNC.pack(2, zb.T_SYNC, 11, 0, 1e-3, 0.5, -0.5, k) + b"".join(
         zb._ITEM.pack(zb.CHANNEL_IDS[n], v) for n, v in faults)
     assert buf == by_item
     assert zb.decode(buf) == (zb.T_SYNC, 11, (1e-3, 0.5, -0.5, faults))
@@ -127,7 +144,7 @@ def test_state_fast_path_agrees_with_decode():
     assert wire.state_seq(buf) == 2**33 + 1 and wire.state_measurement(buf) == m
     assert zb.decode(buf) == (zb.T_STATE, 2**33 + 1, m)
     for other in (zb.encode_sync(1, 1e-3, 0, 0), zb.encode_error(1, "x"), buf[:-1],
-                  b"\x02" + buf[1:], zb.encode_stop(3)):
+                  b"\x01" + buf[1:], zb.encode_stop(3)):
         assert wire.state_seq(other) == -1
 
 

@@ -369,7 +369,7 @@ class CanLink(Link):
         c = self.counts
         out = {k: c[k] for k in ("rx", "tx", "unknown_id", "bad_length", "bad_payload", "error_frames")}
         out["lost"] = self.frames_lost
-        out.update({k: c[k] for k in ("stale", "duplicate", "unexpected", "incomplete", "timeouts",
+        out.update({k: c[k] for k in ("stale", "duplicate", "conflicting", "unexpected", "incomplete", "timeouts",
                                        "stale_exchanges", "stale_age_exchanges")})
         out["measurements"] = self.rx_count
         out.update(self.profile.stats())

@@ -31,9 +31,12 @@ from .check import check_link_config
 from .node import ZenohPlantNode
 from .process import node_command, start_node, stop_process, wait_ready
 from .session import _endpoints, free_port, loopback_endpoint, open_session, session_config
-from .wire import (MODE_IDS, PROTOCOL_VERSION, T_ERROR, T_STATE, Keys, MalformedPayload, decode,
-                   encode_cmd, encode_start, encode_stop, encode_sync, state_measurement,
-                   state_seq)
+from .wire import (MODE_IDS, PROTOCOL_VERSION, SESSION_SLICE, T_ERROR, T_STATE, Keys,
+                   MalformedPayload, decode, encode_cmd, encode_start, encode_stop, encode_sync,
+                   new_session, session_bytes, state_measurement, state_seq)
+
+#: a wall-clock STATE more than this far ahead of the last one is refused, not adopted
+STATE_SEQ_WINDOW = 100_000
 
 
 class ZenohLink(Link):
@@ -88,6 +91,13 @@ class ZenohLink(Link):
         self.malformed = 0
         self.stale = 0
         self.zero_commands = 0
+        #: STATE/ERROR of another session (another node on the same keys, an injector)
+        self.foreign = 0
+        #: wall-clock STATE sequence numbers too far ahead to be the node's next
+        self.seq_refused = 0
+        #: this link's session id: in every message it sends, required in every answer
+        self.session_id = new_session()
+        self._sess = session_bytes(self.session_id)
         self._last_rx_seq: int | None = None
         self._last_cmd_sent = -1
         self._pending: dict[str, float] = {}
@@ -219,7 +229,7 @@ class ZenohLink(Link):
         thread), so this thread holds the interpreter as briefly as it can."""
         buf = sample.payload.to_bytes()
         exp = self._expect
-        if exp >= 0 and state_seq(buf) == exp:
+        if exp >= 0 and state_seq(buf, self._sess) == exp:
             self._reply = buf
             self._expect = -1
             try:
@@ -234,6 +244,9 @@ class ZenohLink(Link):
             return
         if typ not in (T_STATE, T_ERROR):
             self.malformed += 1
+            return
+        if buf[SESSION_SLICE] != self._sess:  # not an answer to this link
+            self.foreign += 1
             return
         if seq != self._expect:
             self.stale += 1
@@ -281,13 +294,13 @@ class ZenohLink(Link):
         self._last_rx_seq = None
         if self.time_mode == "lockstep":
             self._expect = 0
-            self._pub_sync.put(encode_start(0, "lockstep", self.dt_s))
+            self._pub_sync.put(encode_start(0, "lockstep", self.dt_s, self.session_id))
             self._meas = self._await_reply(0, "START", self.connect_timeout_s, None)
             return self._meas
         # wall: drop anything queued, start the node's clock, wait for its first STATE
         while self._sub_state.try_recv() is not None:
             pass
-        self._pub_sync.put(encode_start(0, "wall", self.dt_s))
+        self._pub_sync.put(encode_start(0, "wall", self.dt_s, self.session_id))
         deadline = time.monotonic() + self.connect_timeout_s
         while self._meas is None or self._last_rx_seq is None:
             self._drain()
@@ -307,10 +320,11 @@ class ZenohLink(Link):
             self._expect = seq
             pending = self._pending
             if pending:
-                payload = encode_sync(seq, dt_s, tau_left_nm, tau_right_nm, list(pending.items()))
+                payload = encode_sync(seq, dt_s, tau_left_nm, tau_right_nm, list(pending.items()),
+                                      self.session_id)
                 pending.clear()
             else:
-                payload = encode_sync(seq, dt_s, tau_left_nm, tau_right_nm)
+                payload = encode_sync(seq, dt_s, tau_left_nm, tau_right_nm, (), self.session_id)
             self._pub_sync.put(payload)
             self.tx_count += 1
             r = self._await_reply(seq, "SYNC", self.exchange_timeout_s,
@@ -318,10 +332,11 @@ class ZenohLink(Link):
             self._meas = r
             return r
         if self._pending:
-            self._pub_cmd.put(encode_cmd(seq, tau_left_nm, tau_right_nm, list(self._pending.items())))
+            self._pub_cmd.put(encode_cmd(seq, tau_left_nm, tau_right_nm, list(self._pending.items()),
+                                         self.session_id))
             self._pending.clear()
         else:
-            self._pub_cmd.put(encode_cmd(seq, tau_left_nm, tau_right_nm))
+            self._pub_cmd.put(encode_cmd(seq, tau_left_nm, tau_right_nm, (), self.session_id))
         self.tx_count += 1
         self._last_cmd_sent = seq
         self._drain()
@@ -332,12 +347,13 @@ class ZenohLink(Link):
         h = self._sub_state.try_recv
         latest = None
         last = self._last_rx_seq
+        sess = self._sess
         while True:
             smp = h()
             if smp is None:
                 break
             buf = smp.payload.to_bytes()
-            seq = state_seq(buf)
+            seq = state_seq(buf, sess)
             if seq >= 0:
                 m = None
             else:
@@ -346,14 +362,20 @@ class ZenohLink(Link):
                 except MalformedPayload:
                     self.malformed += 1
                     continue
-                if typ == T_ERROR:
-                    raise PlantError(f"plant node: {m}")
-                if typ != T_STATE:
+                if typ not in (T_STATE, T_ERROR):
                     self.malformed += 1
                     continue
+                if buf[SESSION_SLICE] != sess:  # another node or an injector: not ours
+                    self.foreign += 1
+                    continue
+                if typ == T_ERROR:
+                    raise PlantError(f"plant node: {m}")
             if last is not None:
                 if seq <= last:
                     self.stale += 1
+                    continue
+                if seq > last + STATE_SEQ_WINDOW:  # refused at once, never adopted
+                    self.seq_refused += 1
                     continue
                 if seq > last + 1:
                     self.lost += seq - last - 1
@@ -385,13 +407,14 @@ class ZenohLink(Link):
         if self.session is None or self.session.is_closed():
             return
         self._seq += 1
-        self._pub_cmd.put(encode_cmd(self._seq, 0.0, 0.0))
+        self._pub_cmd.put(encode_cmd(self._seq, 0.0, 0.0, (), self.session_id))
         self._last_cmd_sent = self._seq
         self.zero_commands += 1
 
     def stats(self) -> dict[str, Any]:
         return {"mode": self.time_mode, "tx": self.tx_count, "rx": self.rx_count,
                 "lost": self.lost, "malformed": self.malformed, "stale": self.stale,
+                "foreign": self.foreign, "seq_refused": self.seq_refused,
                 "last_rx_seq": self._last_rx_seq, "rx_monotonic_ns": self.rx_monotonic_ns,
                 "zero_commands": self.zero_commands}
 
@@ -410,7 +433,7 @@ class ZenohLink(Link):
             except Exception:
                 pass
             try:
-                self._pub_sync.put(encode_stop(self._seq + 1))
+                self._pub_sync.put(encode_stop(self._seq + 1, self.session_id))
             except Exception:
                 pass
         if self._node is not None:

@@ -23,8 +23,13 @@ from wmr_hil.link import Link
 from wmr_hil.params import InitialState, RobotParams
 
 from .session import _endpoints, open_session, session_config
-from .wire import (PROTOCOL_VERSION, T_CMD, T_FAULTS, T_START, T_STOP, T_SYNC, Keys,
-                   MalformedPayload, decode, encode_error, encode_state)
+from .wire import (PROTOCOL_VERSION, SESSION_SLICE, T_CMD, T_FAULTS, T_START, T_STOP, T_SYNC,
+                   Keys, MalformedPayload, decode, encode_error, encode_state, session_of)
+
+#: an owner silent this long [s] no longer holds the node: a new START may take it
+OWNER_TIMEOUT_S = 2.0
+#: a wall-clock CMD more than this far ahead of the last one is refused, not adopted
+CMD_SEQ_WINDOW = 1000
 
 
 def make_plant(kind: str, robot: RobotParams, initial: InitialState, plant_config: Any = None,
@@ -49,6 +54,13 @@ class ZenohPlantNode:
     SYNC's sequence number. Wall: after START(wall, dt) the node runs the plant on its own
     clock (absolute deadlines every ``dt``), holding the latest CMD, and publishes a STATE
     every step with consecutive sequence numbers. Malformed payloads are counted, ignored.
+
+    Authority: the session id of the START that opened the session makes its link the
+    owner. START, STOP, SYNC and CMD from any other session are counted (``foreign``) and
+    ignored (a START gets an ERROR back, to its own session, saying the node is busy),
+    until the owner sends STOP or has been silent for :data:`OWNER_TIMEOUT_S`. A SYNC
+    whose sequence number is not the next one is refused at once (``seq_refused``): never
+    adopted, never waited for. Every STATE and ERROR carries the owner's session id.
     """
 
     def __init__(self, robot: RobotParams | None = None, initial: InitialState | None = None, *,
@@ -79,7 +91,12 @@ class ZenohPlantNode:
             "rx": 0, "malformed": 0, "start": 0, "sync": 0, "cmd": 0, "cmd_lost": 0,
             "zero_cmds": 0, "nonfinite_cmds": 0, "faults": 0, "stale_sync": 0,
             "sync_before_start": 0, "states_sent": 0, "overruns": 0, "late_steps": 0, "plant_errors": 0,
+            "foreign": 0, "seq_refused": 0, "cmd_stale": 0,
         }
+        #: the session id of the link that opened the session (None: no session)
+        self.owner: int | None = None
+        self._owner_bytes = b""
+        self._owner_seen = 0.0
         self._last_sync_seq = -1
         self._state_seq = 0
         self.session: zenoh.Session | None = None
@@ -164,22 +181,44 @@ class ZenohPlantNode:
 
     def _on_sync(self, sample: zenoh.Sample) -> None:
         self.stats["rx"] += 1
+        buf = sample.payload.to_bytes()
         try:
-            typ, seq, body = decode(sample.payload.to_bytes())
+            typ, seq, body = decode(buf)
         except MalformedPayload:
             return self._bad()
+        if typ not in (T_START, T_SYNC, T_STOP):
+            return self._bad()  # not a message of this key
         with self._lock:
+            if typ == T_START:
+                self._claim(seq, session_of(buf), body)
+                return
+            if buf[SESSION_SLICE] != self._owner_bytes:  # not the session's own link
+                self.stats["foreign"] += 1
+                return
+            self._owner_seen = time.monotonic()
             if typ == T_SYNC:
                 self._sync(seq, body)
-            elif typ == T_START:
-                self._start(seq, *body)
-            elif typ == T_STOP:
+            else:  # STOP: the session ends, the node is free
                 self._halt()
+                self.owner, self._owner_bytes = None, b""
                 if getattr(self, "_exit_on_stop", False):
                     self._stop.set()
                     self._wake.set()
-            else:
-                self._bad()
+
+    def _claim(self, seq: int, session: int, body: tuple) -> None:
+        """A START: from the owner, or with no owner (or a silent one), it opens the session."""
+        if (self.owner is not None and session != self.owner
+                and time.monotonic() - self._owner_seen < OWNER_TIMEOUT_S):
+            self.stats["foreign"] += 1
+            self._pub_state.put(encode_error(
+                seq, f"plant node '{self.keys.robot_id}' is serving another controller's "
+                     "session; START refused", session))
+            return
+        if not session:
+            return self._bad()  # a START must name its session
+        self.owner, self._owner_bytes = session, session.to_bytes(8, "little")
+        self._owner_seen = time.monotonic()
+        self._start(seq, *body)
 
     def _start(self, seq: int, mode: str, dt_s: float) -> None:
         if not (dt_s > 0 and math.isfinite(dt_s)):
@@ -195,7 +234,7 @@ class ZenohPlantNode:
                              for c in self._plant.plant_channels}
         except Exception as exc:  # reported to the link, which raises it
             self.stats["plant_errors"] += 1
-            self._pub_state.put(encode_error(seq, f"plant start failed: {exc}"))
+            self._pub_state.put(encode_error(seq, f"plant start failed: {exc}", self.owner or 0))
             return
         self.tau = (0.0, 0.0)
         self.dt_s = dt_s
@@ -203,7 +242,7 @@ class ZenohPlantNode:
         self._last_sync_seq = seq
         self._state_seq = seq
         self.last_cmd_seq = None
-        self._pub_state.put(encode_state(seq, m))
+        self._pub_state.put(encode_state(seq, m, self.owner))
         self.stats["states_sent"] += 1
         self._wake.set()
 
@@ -222,6 +261,11 @@ class ZenohPlantNode:
             return
         if seq <= self._last_sync_seq:
             st["stale_sync"] += 1
+            return
+        if seq != self._last_sync_seq + 1:  # far from the expected one: refused at once
+            st["seq_refused"] += 1
+            self._pub_state.put(encode_error(
+                seq, f"SYNC #{seq} refused: the next is #{self._last_sync_seq + 1}", self.owner))
             return
         dt, tl, tr, faults = body
         if not (dt > 0 and math.isfinite(dt)):
@@ -243,20 +287,32 @@ class ZenohPlantNode:
             m = self._plant.exchange(tl, tr, dt)
         except Exception as exc:
             st["plant_errors"] += 1
-            self._pub_state.put(encode_error(seq, f"{type(exc).__name__}: {exc}"))
+            self._pub_state.put(encode_error(seq, f"{type(exc).__name__}: {exc}", self.owner))
             return
-        self._pub_state.put(encode_state(seq, m))
+        self._pub_state.put(encode_state(seq, m, self.owner))
         st["states_sent"] += 1
 
     def _on_cmd(self, sample: zenoh.Sample) -> None:
         st = self.stats
         st["rx"] += 1
+        buf = sample.payload.to_bytes()
         try:
-            typ, seq, body = decode(sample.payload.to_bytes())
+            typ, seq, body = decode(buf)
         except MalformedPayload:
             return self._bad()
         if typ != T_CMD:
             return self._bad()
+        if buf[SESSION_SLICE] != self._owner_bytes:  # torques only from the session's link
+            st["foreign"] += 1
+            return
+        last = self.last_cmd_seq
+        if last is not None and seq <= last:
+            st["cmd_stale"] += 1  # older than what the drive holds: never applied
+            return
+        if last is not None and seq > last + CMD_SEQ_WINDOW:
+            st["seq_refused"] += 1
+            return
+        self._owner_seen = time.monotonic()
         tl, tr, faults = body
         if faults:
             with self._lock:
@@ -269,11 +325,9 @@ class ZenohPlantNode:
         if not (math.isfinite(tl) and math.isfinite(tr)):
             st["nonfinite_cmds"] += 1
             tl = tr = 0.0
-        last = self.last_cmd_seq
         if last is not None and seq > last + 1:
             st["cmd_lost"] += seq - last - 1
-        if last is None or seq > last:
-            self.last_cmd_seq = seq
+        self.last_cmd_seq = seq
         st["cmd"] += 1
         if tl == 0.0 and tr == 0.0:
             st["zero_cmds"] += 1
@@ -310,6 +364,7 @@ class ZenohPlantNode:
         deadline = mono()
         st = self.stats
         pub = self._pub_state
+        owner = self.owner or 0  # the session this wall-clock run serves
         parent = getattr(self, "_parent_pid", None)
         k = 0
         while self.mode == "wall" and not self._stop.is_set():
@@ -335,9 +390,10 @@ class ZenohPlantNode:
                     m = plant.exchange(tl, tr, self.dt_s)
                 except Exception as exc:
                     st["plant_errors"] += 1
-                    pub.put(encode_error(self._state_seq + 1, f"{type(exc).__name__}: {exc}"))
+                    pub.put(encode_error(self._state_seq + 1, f"{type(exc).__name__}: {exc}",
+                                         self.owner or 0))
                     self._halt()
                     break
                 self._state_seq += 1
-                pub.put(encode_state(self._state_seq, m))
+                pub.put(encode_state(self._state_seq, m, owner))
                 st["states_sent"] += 1

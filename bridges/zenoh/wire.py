@@ -46,7 +46,8 @@ class Keys:
 
 # --------------------------------------------------------------------------- payloads
 
-PROTOCOL_VERSION = 1
+#: 2: every message carries the session id of the link that opened the session
+PROTOCOL_VERSION = 2
 
 T_START, T_SYNC, T_CMD, T_STATE, T_FAULTS, T_STOP, T_ERROR = 1, 2, 3, 4, 5, 6, 7
 TYPE_NAMES = {T_START: "START", T_SYNC: "SYNC", T_CMD: "CMD", T_STATE: "STATE",
@@ -60,15 +61,34 @@ CHANNEL_NAMES: dict[int, str] = {i: n for n, i in CHANNEL_IDS.items()}
 MODE_IDS = {"lockstep": 0, "wall": 1}
 MODE_NAMES = {i: n for n, i in MODE_IDS.items()}
 
-# all little-endian, no padding; header = version u8, type u8, seq u64
-_HDR = struct.Struct("<BBQ")
-_START = struct.Struct("<BBQBd")            # mode u8, dt_s f64
-_SYNC = struct.Struct("<BBQdddB")           # dt_s, tau_left_nm, tau_right_nm, n_inputs u8
-_CMD = struct.Struct("<BBQdd")              # tau_left_nm, tau_right_nm [, n_inputs u8, items]
-_STATE = struct.Struct("<BBQ8d")            # the 8 Measurement fields, in their order
-_FAULTS = struct.Struct("<BBQB")            # n_inputs u8
+# all little-endian, no padding; header = version u8, type u8, seq u64, session u64
+# (session: chosen at random by the link that opens the session, echoed by the node;
+# each end obeys only its own session's messages, see docs/zenoh.md "What the bus guarantees")
+_HDR = struct.Struct("<BBQQ")
+_START = struct.Struct("<BBQQBd")           # mode u8, dt_s f64
+_SYNC = struct.Struct("<BBQQdddB")          # dt_s, tau_left_nm, tau_right_nm, n_inputs u8
+_CMD = struct.Struct("<BBQQdd")             # tau_left_nm, tau_right_nm [, n_inputs u8, items]
+_STATE = struct.Struct("<BBQQ8d")           # the 8 Measurement fields, in their order
+_FAULTS = struct.Struct("<BBQQB")           # n_inputs u8
 _ITEM = struct.Struct("<Bd")                # channel id u8, value f64
 _STATE_BODY = struct.Struct("<8d")         # a STATE after its header
+#: where the session id sits in every header
+SESSION_SLICE = slice(10, 18)
+
+
+def new_session() -> int:
+    """A random, non-zero 64-bit session id (0 means "no session")."""
+    import os
+    return int.from_bytes(os.urandom(8), "little") or 1
+
+
+def session_bytes(session: int) -> bytes:
+    return session.to_bytes(8, "little")
+
+
+def session_of(buf: bytes) -> int:
+    """The session id of a payload that :func:`decode` accepted."""
+    return int.from_bytes(buf[10:18], "little")
 
 
 class MalformedPayload(ValueError):
@@ -106,14 +126,14 @@ def _items_struct(k: int) -> struct.Struct:
     return st
 
 
-def encode_start(seq: int, mode: str, dt_s: float) -> bytes:
-    return _START.pack(PROTOCOL_VERSION, T_START, seq, MODE_IDS[mode], dt_s)
+def encode_start(seq: int, mode: str, dt_s: float, session: int = 0) -> bytes:
+    return _START.pack(PROTOCOL_VERSION, T_START, seq, session, MODE_IDS[mode], dt_s)
 
 
 def encode_sync(seq: int, dt_s: float, tau_l: float, tau_r: float,
-                faults: list[tuple[str, float]] | tuple = ()) -> bytes:
+                faults: list[tuple[str, float]] | tuple = (), session: int = 0) -> bytes:
     if not faults:
-        return _SYNC.pack(PROTOCOL_VERSION, T_SYNC, seq, dt_s, tau_l, tau_r, 0)
+        return _SYNC.pack(PROTOCOL_VERSION, T_SYNC, seq, session, dt_s, tau_l, tau_r, 0)
     flat = []
     for ch, val in faults:
         cid = CHANNEL_IDS.get(ch)
@@ -122,35 +142,36 @@ def encode_sync(seq: int, dt_s: float, tau_l: float, tau_r: float,
                                           f"known: {', '.join(CHANNEL_IDS)}")
         flat += (cid, val)
     try:
-        return _sync_struct(len(faults)).pack(PROTOCOL_VERSION, T_SYNC, seq, dt_s, tau_l, tau_r,
-                                              len(faults), *flat)
+        return _sync_struct(len(faults)).pack(PROTOCOL_VERSION, T_SYNC, seq, session, dt_s, tau_l,
+                                              tau_r, len(faults), *flat)
     except struct.error as exc:
         raise UnsupportedChannelError(f"zenoh: plant inputs {list(faults)!r} are not numbers: "
                                       f"{exc}") from exc
 
 
 def encode_cmd(seq: int, tau_l: float, tau_r: float,
-               faults: list[tuple[str, float]] | tuple = ()) -> bytes:
-    head = _CMD.pack(PROTOCOL_VERSION, T_CMD, seq, tau_l, tau_r)
+               faults: list[tuple[str, float]] | tuple = (), session: int = 0) -> bytes:
+    head = _CMD.pack(PROTOCOL_VERSION, T_CMD, seq, session, tau_l, tau_r)
     if not faults:
         return head
     return head + bytes((len(faults),)) + _items(faults)
 
 
-def encode_state(seq: int, m: Measurement | tuple) -> bytes:
-    return _STATE.pack(PROTOCOL_VERSION, T_STATE, seq, *m)
+def encode_state(seq: int, m: Measurement | tuple, session: int = 0) -> bytes:
+    return _STATE.pack(PROTOCOL_VERSION, T_STATE, seq, session, *m)
 
 
-def encode_faults(seq: int, faults: list[tuple[str, float]]) -> bytes:
-    return _FAULTS.pack(PROTOCOL_VERSION, T_FAULTS, seq, len(faults)) + _items(faults)
+def encode_faults(seq: int, faults: list[tuple[str, float]], session: int = 0) -> bytes:
+    return _FAULTS.pack(PROTOCOL_VERSION, T_FAULTS, seq, session, len(faults)) + _items(faults)
 
 
-def encode_stop(seq: int) -> bytes:
-    return _HDR.pack(PROTOCOL_VERSION, T_STOP, seq)
+def encode_stop(seq: int, session: int = 0) -> bytes:
+    return _HDR.pack(PROTOCOL_VERSION, T_STOP, seq, session)
 
 
-def encode_error(seq: int, message: str) -> bytes:
-    return _HDR.pack(PROTOCOL_VERSION, T_ERROR, seq) + message.encode("utf-8", "replace")[:4000]
+def encode_error(seq: int, message: str, session: int = 0) -> bytes:
+    return (_HDR.pack(PROTOCOL_VERSION, T_ERROR, seq, session)
+            + message.encode("utf-8", "replace")[:4000])
 
 
 def _decode_items(buf: bytes, off: int, n: int) -> list[tuple[str, float]]:
@@ -169,10 +190,12 @@ def _decode_items(buf: bytes, off: int, n: int) -> list[tuple[str, float]]:
     return out
 
 
-def state_seq(buf: bytes) -> int:
-    """The sequence number of a well-formed STATE, or -1 for any other payload (the
-    links' hot path; anything else goes through :func:`decode`)."""
-    if len(buf) == _STATE.size and buf[0] == PROTOCOL_VERSION and buf[1] == T_STATE:
+def state_seq(buf: bytes, session: bytes | None = None) -> int:
+    """The sequence number of a well-formed STATE (of ``session``, its 8 bytes, when
+    given), or -1 for any other payload (the links' hot path; anything else goes
+    through :func:`decode`)."""
+    if len(buf) == _STATE.size and buf[0] == PROTOCOL_VERSION and buf[1] == T_STATE and (
+            session is None or buf[10:18] == session):
         return int.from_bytes(buf[2:10], "little")
     return -1
 
@@ -186,33 +209,33 @@ def decode(buf: bytes) -> tuple[int, int, Any]:
     """Decode any message -> ``(type, seq, body)``; raises :class:`MalformedPayload`."""
     if len(buf) < _HDR.size:
         raise MalformedPayload(f"payload of {len(buf)} bytes is shorter than the {_HDR.size}-byte header")
-    ver, typ, seq = _HDR.unpack_from(buf)
+    ver, typ, seq, _session = _HDR.unpack_from(buf)
     if ver != PROTOCOL_VERSION:
         raise MalformedPayload(f"protocol version {ver}, expected {PROTOCOL_VERSION}")
     n = len(buf)
     if typ == T_STATE:
         if n != _STATE.size:
             raise MalformedPayload(f"STATE must be {_STATE.size} bytes, got {n}")
-        return typ, seq, Measurement(*_STATE.unpack(buf)[3:])
+        return typ, seq, Measurement(*_STATE.unpack(buf)[4:])
     if typ == T_SYNC:
         if n < _SYNC.size:
             raise MalformedPayload(f"SYNC must be >= {_SYNC.size} bytes, got {n}")
-        _, _, _, dt, tl, tr, k = _SYNC.unpack_from(buf)
+        _, _, _, _, dt, tl, tr, k = _SYNC.unpack_from(buf)
         return typ, seq, (dt, tl, tr, _decode_items(buf, _SYNC.size, k))
     if typ == T_CMD:
         if n == _CMD.size:
-            return typ, seq, (*_CMD.unpack(buf)[3:], [])
+            return typ, seq, (*_CMD.unpack(buf)[4:], [])
         if n < _CMD.size + 1:
             raise MalformedPayload(f"CMD must be {_CMD.size} bytes, or more with plant inputs, got {n}")
-        return typ, seq, (*_CMD.unpack_from(buf)[3:], _decode_items(buf, _CMD.size + 1, buf[_CMD.size]))
+        return typ, seq, (*_CMD.unpack_from(buf)[4:], _decode_items(buf, _CMD.size + 1, buf[_CMD.size]))
     if typ == T_FAULTS:
         if n < _FAULTS.size:
             raise MalformedPayload(f"FAULTS must be >= {_FAULTS.size} bytes, got {n}")
-        return typ, seq, _decode_items(buf, _FAULTS.size, _FAULTS.unpack_from(buf)[3])
+        return typ, seq, _decode_items(buf, _FAULTS.size, _FAULTS.unpack_from(buf)[4])
     if typ == T_START:
         if n != _START.size:
             raise MalformedPayload(f"START must be {_START.size} bytes, got {n}")
-        _, _, _, mode, dt = _START.unpack(buf)
+        _, _, _, _, mode, dt = _START.unpack(buf)
         if mode not in MODE_NAMES:
             raise MalformedPayload(f"START mode id {mode} unknown")
         return typ, seq, (MODE_NAMES[mode], dt)

@@ -37,6 +37,10 @@ from .base import DriveProfile
 log = logging.getLogger(__name__)
 
 _K_FBL, _K_FBR, _K_PXY, _K_PTH, _K_HB = range(5)
+#: identical repeats of an accepted feedback frame tolerated within TWIN_WINDOW cycles
+#: (CAN's own double reception, an error in the last bit of EOF, gives one now and then;
+#: a second node answering the same SYNC gives three every cycle)
+TWIN_LIMIT, TWIN_WINDOW = 3, 64
 
 
 class WmrProfile(DriveProfile):
@@ -63,6 +67,8 @@ class WmrProfile(DriveProfile):
         self._expect: int | None = None
         self._slots: list[Any] = [None, None, None, None]
         self._last_c: list[int | None] = [None, None, None, None]
+        self._last_data: list[Any] = [None, None, None, None]
+        self._twins: list[int] = []  # cycles of identical repeats (see TWIN_LIMIT)
         self._tx_wall = [0.0] * 256
         self._pf_values = {c: 0.0 for c in PLANT_CHANNELS}
         self._pf_dirty: set[str] = set()
@@ -120,6 +126,8 @@ class WmrProfile(DriveProfile):
         self._cycle = 0
         self._slots = [None, None, None, None]
         self._last_c = [None, None, None, None]
+        self._last_data = [None, None, None, None]
+        self._twins = []
         self._expect = 0
         self._send_named("NodeCommand", {"command": CMD_START, "drive_mode": MODE_CODE[s.mode],
                                          "config_seq": self._config_seq, "dt_ns": lk.dt_ns},
@@ -198,23 +206,24 @@ class WmrProfile(DriveProfile):
         else:
             c = d[2]  # wheel_*_radps, encoder_*_counts, counter_*
             val = (c, d[0], d[1])
+        last = self._last_c[kind]
+        if c == last:  # this frame's counter was accepted already: a second sender?
+            self._repeat(kind, c, f)
+            return False
         exp = self._expect
         if exp is not None:
             if c != exp:
                 counts["stale"] += 1  # an answer to another cycle
                 return False
-        last = self._last_c[kind]
         if last is not None:
             step = (c - last) & 0xFF
-            if step == 0:
-                counts["duplicate"] += 1
-                return False
             if step >= 128:
                 counts["stale"] += 1  # older than what we have
                 return False
             if step > 1:
                 self.link.frames_lost += step - 1
         self._last_c[kind] = c
+        self._last_data[kind] = data
         slots[kind] = val
         fl, fr, pxy, pth = slots
         if fl is None or fr is None or pth is None or not (fl[0] == fr[0] == pth[0]):
@@ -229,6 +238,32 @@ class WmrProfile(DriveProfile):
         self.link._complete(pxy[0], pxy[1], pth[1], fl[1], fr[1], f.timestamp,
                             self._tx_wall[c], exp is not None)
         return True
+
+    def _repeat(self, kind: int, c: int, f: can.Message) -> None:
+        """A feedback frame whose counter was already accepted. CAN has no sender
+        authentication, so two nodes with one node id are told apart by what they send:
+        other data under the same counter is a bus fault at once; identical repeats are a
+        bus fault when more than CAN's own double reception explains (:data:`TWIN_LIMIT`)."""
+        lk = self.link
+        lk.counts["duplicate"] += 1
+        name = CYCLE_RX[kind]
+        where = (f"{name} (id 0x{f.arbitration_id:03X}) on {lk.settings.interface} "
+                 f"'{lk.settings.channel}'")
+        if bytes(f.data) != bytes(self._last_data[kind]):
+            lk.counts["conflicting"] += 1
+            lk._fail(f"can: bus fault: two senders of {where}: counter {c} arrived again with "
+                     f"other data ({bytes(self._last_data[kind]).hex()} then {f.data.hex()}); "
+                     f"another node answers as drive node {lk.settings.drive_node_id}; "
+                     "stopping the run")
+            return
+        tw = self._twins
+        tw.append(self._cycle)
+        while tw and (self._cycle - tw[0]) & 0xFF >= TWIN_WINDOW:
+            tw.pop(0)
+        if len(tw) >= TWIN_LIMIT:
+            lk._fail(f"can: bus fault: two senders of {where}: {len(tw)} identical repeats "
+                     f"within {TWIN_WINDOW} cycles (counter {c}); another node answers as "
+                     f"drive node {lk.settings.drive_node_id}; stopping the run")
 
     def timeout_message(self, timeout_s: float, t_s: float) -> str:
         got = [n for n, sl in zip(CYCLE_RX, self._slots) if sl is not None]
