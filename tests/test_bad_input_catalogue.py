@@ -405,3 +405,13 @@ def test_a_really_unreadable_file_as_an_unprivileged_user(tmp_path, where):
     assert p.returncode == 2, p.stderr
     assert "permission denied" in p.stderr and "secret.toml" in p.stderr, p.stderr
     assert "Traceback" not in p.stderr
+
+
+def test_a_binary_that_does_not_load_leaves_the_working_folder_alone(tree):
+    """fmpy changes into the FMU's binary folder to load it and stays there when the load
+    fails (a folder deleted right after): the process must keep its own working folder."""
+    cwd = os.getcwd()
+    code, _, err = run_cli("run", str(tree / "scenarios/case1.toml"), "--plant", "fmu",
+                           "--plant-config", str(tree / "plants/bad_bad-binary.toml"))
+    assert code == 2 and "cannot load" in err
+    assert os.getcwd() == cwd

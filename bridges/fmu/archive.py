@@ -3,6 +3,7 @@ extract and load its binary."""
 
 from __future__ import annotations
 
+import os
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -84,7 +85,8 @@ def load_slave(mp: PlantMapping, info: FmuInfo, unzipdir: str):
     kwargs = dict(guid=info.model_description.guid, unzipDirectory=unzipdir,
                   modelIdentifier=info.model_identifier,
                   instanceName=mp.instance_name or info.model_identifier)
-    try:
+    cwd = os.getcwd()  # fmpy changes into the binary's folder to load it, and does not
+    try:               # change back when the load fails (the folder is then deleted)
         if info.fmi_version == "2.0":
             from fmpy.fmi2 import FMU2Slave
 
@@ -93,4 +95,8 @@ def load_slave(mp: PlantMapping, info: FmuInfo, unzipdir: str):
 
         return FMU3Slave(**kwargs)
     except Exception as exc:
-        raise LinkConfigError(f"{where}: cannot load the FMU's binary {info.binary}: {exc}") from exc
+        raise LinkConfigError(f"{where}: '{info.file}': cannot load the FMU's binary "
+                              f"{info.binary}: {exc}") from exc
+    finally:
+        if os.getcwd() != cwd:
+            os.chdir(cwd)
