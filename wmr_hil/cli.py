@@ -62,6 +62,12 @@ def plant_lines(doc: dict[str, Any]) -> list[str]:
         tok = ("guid", fmu["guid"]) if "guid" in fmu else ("instantiationToken", fmu.get("instantiation_token"))
         out.append(f"  FMU: {fmu['model_name']} (FMI {fmu['fmi_version']}, {tok[0]} {tok[1]}), "
                    f"{fmu['path']}; mapping {doc['plant_info'].get('mapping')}")
+    info = doc.get("plant_info") or {}
+    if info.get("profile"):
+        pose = info.get("pose_source")
+        src = f"localisation node {info.get('pose_node_id')}" if pose == "can" else "controller-side odometry"
+        out.append(f"  CAN: profile {info['profile']}, {info.get('mode')}, {info.get('interface')} "
+                   f"'{info.get('channel')}'; pose source {pose} ({src})")
     for ch, r in (doc.get("realisation") or {}).items():
         line = f"  {ch} ({', '.join(r['declared_in'])}): {r['detail']}"
         out.append(line + (f"; {r['note']}" if r.get("note") else ""))
@@ -95,6 +101,8 @@ def _plant_options(args: argparse.Namespace) -> dict[str, Any]:
         opts["plant_config"] = args.plant_config
     if getattr(args, "link_config", None):  # zenoh's transport settings are its session file
         opts["session_config" if args.plant == "zenoh" else "link_config"] = args.link_config
+    if getattr(args, "can_log", None):
+        opts["log_file"] = args.can_log
     return opts
 
 
@@ -300,6 +308,8 @@ def _add_scenario_args(p: argparse.ArgumentParser, many: bool = False) -> None:
                                           "can or zenoh node serves)")
     p.add_argument("--link-config", help="transport settings file: CAN settings (can.toml) or "
                                          "the zenoh session config (json5)")
+    p.add_argument("--can-log", metavar="FILE", help="--plant can: record every frame of the bus, "
+                   "both ways (.blf, .asc or .log; compare writes FILE_<scenario>_<controller>.ext)")
     p.add_argument("--robot", help="robot file (default: robot.toml next to the scenarios)")
     p.add_argument("--controllers", help="controllers file (default: controllers.toml)")
     p.add_argument("--json", metavar="FILE", help="write the results as JSON")
@@ -372,7 +382,15 @@ def build_parser() -> argparse.ArgumentParser:
     from .campaign.cli import register as register_campaign
     register_campaign(sub)
 
-    p = sub.add_parser("bridge", help="run a plant node on a bus (CAN, zenoh)")
+    from .drives_check import add_arguments as _drives_args, cmd_drives_check
+    p = sub.add_parser("drives", help="motor drives on a CAN bus (CiA 402, ODrive, wmr)")
+    dsub = p.add_subparsers(dest="drives_command", required=True)
+    d = dsub.add_parser("check", help="bring up the drives of a link config, report each, "
+                        "command zero torque and stop", description=cmd_drives_check.__doc__)
+    _drives_args(d)
+    d.set_defaults(func=cmd_drives_check)
+
+    p = sub.add_parser("bridge", help="run a plant node on a bus (CAN, zenoh, CiA 402, ODrive)")
     bsub = p.add_subparsers(dest="bridge", required=True)
     for mod in ("can", "zenoh"):
         try:

@@ -52,6 +52,12 @@ def check_common(args: argparse.Namespace) -> None:
                 f"--plant-config: plant '{plant}' is the pure-Python plant and takes no plant "
                 f"file, so it would do nothing; it is for --plant {', '.join(PLANT_CONFIG_PLANTS)}")
         _check_plant_config(args.plant_config)
+    if _given(args, "can_log"):
+        if plant != "can":
+            raise BadInputError(f"--can-log: plant '{plant}' has no CAN bus to record; it is for --plant can")
+        if os.path.splitext(args.can_log)[1].lower() not in (".blf", ".asc", ".log"):
+            raise BadInputError(f"--can-log: must end in .blf, .asc or .log, got {args.can_log!r}")
+        check_output_file(args.can_log, "--can-log")
     if _given(args, "json"):
         check_output_file(args.json, "--json")
     if _given(args, "record"):

@@ -143,7 +143,11 @@ def compare(sc: Scenario, controllers: tuple[str, ...] = CONTROLLER_NAMES,
             out["stopped"] = stop.reason
             break
         try:
-            res = run_scenario(sc, name, plant, plant_options, record_dir, stop=stop)
+            opts = plant_options
+            if opts and opts.get("log_file"):  # one frame log per run
+                lf = Path(opts["log_file"])
+                opts = dict(opts, log_file=lf.with_name(f"{lf.stem}_{sc.name}_{name}{lf.suffix}"))
+            res = run_scenario(sc, name, plant, opts, record_dir, stop=stop)
         except WmrHilError as exc:
             res = getattr(exc, "result", None)
             if res is None:  # refused at start: nothing ran

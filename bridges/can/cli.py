@@ -60,11 +60,19 @@ def add_node_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def register_cli(subparsers: Any) -> argparse.ArgumentParser:
-    """Add ``bridge can``: serve a simulated drive node on a bus until stopped."""
+    """Add ``bridge can`` (the wmr node), ``bridge cia402`` and ``bridge odrive`` (simulated
+    drives): serve them on a bus until stopped."""
+    from .simcli import add_sim_arguments, sim_main
     p = subparsers.add_parser("can", help="serve a simulated two-wheel drive node on a CAN bus",
                               description=node_main.__doc__)
     add_node_arguments(p)
     p.set_defaults(func=node_main)
+    for prof, what in (("cia402", "two simulated CiA 402 drives (CST)"),
+                       ("odrive", "two simulated ODrive axes (CAN Simple)")):
+        q = subparsers.add_parser(prof, help=f"serve {what} and a localisation node on a CAN bus",
+                                  description=sim_main.__doc__)
+        add_sim_arguments(q, prof)
+        q.set_defaults(func=sim_main)
     return p
 
 
@@ -105,13 +113,20 @@ def node_main(args: argparse.Namespace) -> int:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m bridges.can")
     sub = ap.add_subparsers(dest="command", required=True)
+    from .simcli import add_sim_arguments, sim_main
     p = sub.add_parser("node", help="serve a simulated two-wheel drive node on a CAN bus")
     add_node_arguments(p)
     p.add_argument("--log-level", default="WARNING")
+    p.set_defaults(func=node_main)
+    for prof in ("cia402", "odrive"):
+        q = sub.add_parser(prof, help=f"serve simulated {prof} drives on a CAN bus")
+        add_sim_arguments(q, prof)
+        q.add_argument("--log-level", default="WARNING")
+        q.set_defaults(func=sim_main)
     args = ap.parse_args(argv)
     logging.basicConfig(level=args.log_level, format="%(levelname)s %(name)s: %(message)s")
     try:
-        return node_main(args)
+        return args.func(args)
     except BadInputError as exc:  # a bad flag, file or setting: exit 2, as wmr-hil does
         print(f"error: {exc}", file=sys.stderr)
         return 2

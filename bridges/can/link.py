@@ -82,6 +82,8 @@ class CanLink(Link):
         self.robot = robot if robot is not None else RobotParams()
         self.initial = initial if initial is not None else InitialState()
         self.plant_config = plant_config
+        self.link_config = link_config
+        self.log_file = log_file
         self.rk4_step_s = rk4_step_s
         self.time_mode = s.mode
         self.plant_channels = frozenset()
@@ -112,6 +114,7 @@ class CanLink(Link):
 
         self.profile = make_profile(s.profile, self, s.profile_config)
         self._pon = self.profile.on_frame
+        self._sup_tick = bool(getattr(self.profile, "supervise_every_tick", False))
         self._load = profile_load(self.profile.schedule(), 1.0 / self.dt_s, s.bitrate,
                                   s.load_warn, s.load_refuse)
         if self._load["status"] == "refuse":  # bad input: the settings cannot carry the rate
@@ -261,7 +264,8 @@ class CanLink(Link):
         self._n_exchange += 1
         if self._n_exchange % self.settings.state_check_every:
             return
-        self.profile.supervise(time.monotonic_ns())
+        if not self._sup_tick:
+            self.profile.supervise(time.monotonic_ns())
         st = self._bus.state
         if st == can.BusState.ERROR:
             self._fail(f"can: interface {self.settings.interface} '{self.settings.channel}' reports "
@@ -313,6 +317,10 @@ class CanLink(Link):
             if self._error is not None:
                 self._raise_error()
         self._t += dt_s
+        if self._sup_tick:  # after the receive: heartbeats queued before the answer are in
+            self.profile.supervise(time.monotonic_ns())
+            if self._error is not None:
+                self._raise_error()
         return self._latest
 
     def _exchange_wall(self, tau_left_nm: float, tau_right_nm: float) -> Measurement:
@@ -324,6 +332,8 @@ class CanLink(Link):
         except can.CanError as exc:
             self._fail(f"can: receive failed on {self.settings.interface} "
                        f"'{self.settings.channel}': {exc}; stopping the run")
+        if self._sup_tick:
+            self.profile.supervise(time.monotonic_ns())
         if self._error is not None:
             self._raise_error()
         self.profile.send_cycle(tau_left_nm, tau_right_nm)
@@ -360,6 +370,30 @@ class CanLink(Link):
             self.profile.command_zero()
         except Exception as exc:  # a dead bus must not hide the run's own error
             log.error("can: could not command zero torque: %s", exc)
+
+    def describe(self) -> dict[str, Any]:
+        """The plant behind the bus: profile, pose source, mode, interface, drives."""
+        s, prof = self.settings, self.profile
+        cfg = s.profile_config
+        pose = getattr(cfg, "pose", None)
+        d: dict[str, Any] = {"link": self.name, "profile": prof.name, "mode": s.mode,
+                             "interface": s.interface, "channel": s.channel, "node": s.node,
+                             "served_plant": s.plant if s.node != "external" else None}
+        if pose is None:  # wmr: the pose comes from the drive node's localisation frames
+            d["pose_source"] = "can"
+            d["pose_node_id"] = s.localisation_node_id
+        else:
+            d["pose_source"] = pose.source
+            d["pose_node_id"] = pose.localisation_node_id if pose.source == "can" else None
+            d["drives"] = {w.name: {"node_id": w.node_id, "direction": w.direction,
+                                    "gear_ratio": w.gear_ratio} for w in cfg.wheels.values()}
+        if self.log_file is not None:
+            d["can_log"] = str(self.log_file)
+        return d
+
+    def drives_report(self) -> list[dict[str, Any]]:
+        """Each drive as the profile sees it (``wmr-hil drives check``)."""
+        return self.profile.report()
 
     def bus_load(self) -> dict[str, Any]:
         """The schedule's bus load (worst-case stuffing); see :func:`busload.profile_load`."""

@@ -17,6 +17,8 @@ from .base import DriveProfile
 #: profile name -> "module:Class" (relative to this package)
 PROFILES: dict[str, str] = {
     "wmr": "wmr:WmrProfile",
+    "cia402": "cia402:Cia402Profile",
+    "odrive": "odrive:OdriveProfile",
 }
 
 

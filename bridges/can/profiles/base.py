@@ -105,6 +105,6 @@ class DriveProfile(ABC):
     def stats(self) -> dict[str, Any]:
         return {}
 
-    def describe(self) -> list[dict[str, Any]]:
+    def report(self) -> list[dict[str, Any]]:
         """One entry per drive: what ``wmr-hil drives check`` reports."""
         return []

@@ -315,7 +315,7 @@ class WmrProfile(DriveProfile):
     def schedule(self) -> dict[str, Any]:
         return wmr_schedule(self.proto, self.link.settings.heartbeat_hz)
 
-    def describe(self) -> list[dict[str, Any]]:
+    def report(self) -> list[dict[str, Any]]:
         d = self.drive_state or {}
         return [{"drive": f"wmr node {self.link.settings.drive_node_id}",
                  "nmt_state": d.get("nmt_state"), "mode": d.get("drive_mode"),

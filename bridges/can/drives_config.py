@@ -1,0 +1,155 @@
+"""Link-config sections shared by the real-drive profiles (``cia402``, ``odrive``): the two
+wheels (node id, direction, gear ratio), the pose source, and the simulated side.
+
+Wheel naming and sign are the paper's at every interface (eq. 5, 9: wheel "left" is wheel 1
+and a positive left-minus-right torque yaws to positive heading). ``direction`` maps a
+drive's own positive sense onto it (a mirrored right motor on a real robot is usually -1),
+``gear_ratio`` is motor turns per wheel turn: wheel torque = direction * gear_ratio * motor
+torque, wheel speed = direction * motor speed / gear_ratio. Both come from the config,
+never from code.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+WHEELS = ("left", "right")
+POSE_SOURCES = ("can", "odometry")
+
+
+@dataclass(frozen=True)
+class WheelConfig:
+    name: str
+    node_id: int
+    direction: int = 1
+    gear_ratio: float = 1.0
+
+    def wheel_torque(self, motor_torque_nm: float) -> float:
+        return self.direction * self.gear_ratio * motor_torque_nm
+
+    def motor_torque(self, wheel_torque_nm: float) -> float:
+        return wheel_torque_nm / (self.direction * self.gear_ratio)
+
+
+@dataclass(frozen=True)
+class PoseConfig:
+    #: ``can``: PoseXY/PoseTheta frames (wmr.dbc) from a localisation node;
+    #: ``odometry``: wheel odometry integrated on the controller side
+    source: str = "can"
+    localisation_node_id: int = 3
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """The simulated side only (never sent to a real drive): per-wheel misbehaviour for
+    tests, ``"kind"`` or ``"kind@N"`` (N cycles after the run's start)."""
+
+    misbehave: dict[str, str] = field(default_factory=dict)
+    heartbeat_period_ms: int = 50
+    #: wall mode (ODrive): period of the simulated drives' cyclic feedback
+    feedback_period_ms: float = 1.0
+
+
+class Problems(list):
+    """Collects ``"where: what, got value"`` strings."""
+
+    def need(self, where: str, ok: bool, what: str, got: Any) -> bool:
+        if not ok:
+            self.append(f"{where}: {what}, got {got!r}")
+        return ok
+
+
+def _num(p: Problems, where: str, v: Any, kind: type = float) -> bool:
+    if kind is int:
+        return p.need(where, isinstance(v, int) and not isinstance(v, bool), "expected an integer", v)
+    return p.need(where, isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v),
+                  "expected a finite number", v)
+
+
+def take(table: Any, where: str, spec: dict[str, tuple[type, Any]], p: Problems) -> dict[str, Any]:
+    """Typed values of ``table`` by ``spec`` (key -> (type, default)); unknown keys and bad
+    types are problems. ``type`` is int, float, str, bool or dict."""
+    out = {k: d for k, (_, d) in spec.items()}
+    if table is None:
+        return out
+    if not isinstance(table, dict):
+        p.append(f"{where}: expected a table, got {table!r}")
+        return out
+    for k, v in table.items():
+        w = f"{where}.{k}"
+        if k not in spec:
+            p.append(f"{w}: unknown key; known keys are: {', '.join(f'{where}.{s}' for s in spec)}")
+            continue
+        t = spec[k][0]
+        if t in (int, float):
+            if not _num(p, w, v, t):
+                continue
+            v = float(v) if t is float else v
+        elif t is str:
+            if not p.need(w, isinstance(v, str) and v != "", "expected a non-empty string", v):
+                continue
+        elif t is bool:
+            if not p.need(w, isinstance(v, bool), "expected true or false", v):
+                continue
+        elif t is dict:
+            if not p.need(w, isinstance(v, dict), "expected a table", v):
+                continue
+        out[k] = v
+    return out
+
+
+def load_common(sections: dict[str, Any], p: Problems, max_node_id: int = 127,
+                default_nodes: tuple[int, int] = (1, 2)) -> tuple[dict[str, WheelConfig], PoseConfig, SimConfig]:
+    wheels_t = sections.get("wheels") or {}
+    if not isinstance(wheels_t, dict):
+        p.append(f"wheels: expected a table with wheels.left and wheels.right, got {wheels_t!r}")
+        wheels_t = {}
+    for k in wheels_t:
+        if k not in WHEELS:
+            p.append(f"wheels.{k}: unknown wheel; the wheels are wheels.left and wheels.right")
+    wheels = {}
+    for i, w in enumerate(WHEELS):
+        d = take(wheels_t.get(w), f"wheels.{w}", {"node_id": (int, default_nodes[i]),
+                                                   "direction": (int, 1), "gear_ratio": (float, 1.0)}, p)
+        p.need(f"wheels.{w}.node_id", isinstance(d["node_id"], int) and 0 <= d["node_id"] <= max_node_id,
+               f"must be a node id 0..{max_node_id}" if max_node_id < 127 else "must be a node id 1..127",
+               d["node_id"])
+        if max_node_id == 127 and d["node_id"] == 0:
+            p.append(f"wheels.{w}.node_id: must be a node id 1..127, got 0")
+        p.need(f"wheels.{w}.direction", d["direction"] in (1, -1), "must be 1 or -1", d["direction"])
+        p.need(f"wheels.{w}.gear_ratio", isinstance(d["gear_ratio"], float) and d["gear_ratio"] > 0,
+               "must be > 0 (motor turns per wheel turn)", d["gear_ratio"])
+        wheels[w] = WheelConfig(w, d["node_id"], d["direction"] if d["direction"] in (1, -1) else 1,
+                                d["gear_ratio"] if d["gear_ratio"] > 0 else 1.0)
+    if wheels["left"].node_id == wheels["right"].node_id:
+        p.append(f"wheels.right.node_id: must differ from wheels.left.node_id, both are "
+                 f"{wheels['left'].node_id}")
+    d = take(sections.get("pose"), "pose", {"source": (str, "can"), "localisation_node_id": (int, 3)}, p)
+    p.need("pose.source", d["source"] in POSE_SOURCES, f"must be one of {', '.join(POSE_SOURCES)}",
+           d["source"])
+    p.need("pose.localisation_node_id", 1 <= d["localisation_node_id"] <= 127,
+           "must be a node id 1..127", d["localisation_node_id"])
+    pose = PoseConfig(d["source"], d["localisation_node_id"])
+    d = take(sections.get("sim"), "sim", {"misbehave": (dict, {}), "heartbeat_period_ms": (int, 50),
+                                          "feedback_period_ms": (float, 1.0)}, p)
+    for k, v in d["misbehave"].items():
+        p.need(f"sim.misbehave.{k}", k in WHEELS, "must name a wheel (left, right)", k)
+        p.need(f"sim.misbehave.{k}", isinstance(v, str), "expected a string 'kind' or 'kind@N'", v)
+    p.need("sim.heartbeat_period_ms", 1 <= d["heartbeat_period_ms"] <= 65535, "must be 1..65535 ms",
+           d["heartbeat_period_ms"])
+    p.need("sim.feedback_period_ms", d["feedback_period_ms"] > 0, "must be > 0", d["feedback_period_ms"])
+    sim = SimConfig(dict(d["misbehave"]), d["heartbeat_period_ms"], d["feedback_period_ms"])
+    return wheels, pose, sim
+
+
+def parse_misbehaviour(spec: str | None) -> tuple[str | None, int]:
+    """``"kind"`` -> (kind, 0); ``"kind@N"`` -> (kind, N); None -> (None, 0)."""
+    if not spec:
+        return None, 0
+    kind, _, n = spec.partition("@")
+    try:
+        return kind, int(n) if n else 0
+    except ValueError:
+        raise ValueError(f"sim.misbehave: {spec!r}: expected 'kind' or 'kind@N' with N an integer") from None

@@ -1,0 +1,113 @@
+"""Where the pose comes from (``[pose] source`` of the link config).
+
+- ``can``: a localisation node on the same bus sends ``PoseXY`` and ``PoseTheta`` (the frames
+  of ``configs/can/wmr.dbc``, at function code | the localisation node id; ``PoseTheta``
+  carries a cycle counter). A simulated localisation node also takes the plant-fault frames
+  and announces the plant channels it serves in its heartbeat (``HeartbeatDrive`` layout).
+- ``odometry``: the wheel speeds the drives report, integrated on the controller side
+  (:class:`Odometry`). It cannot see the paper's velocity losses (the wheels do not).
+
+Decoders are small pure functions over bytes (``ValueError`` on a bad frame).
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+
+from .settings import PLANT_FAULT_FRAMES
+
+# function codes of the wmr.dbc frames (the node id is or-ed in)
+FC_POSE_XY, FC_POSE_THETA, FC_FAULT_MASS, FC_FAULT_LOSS, FC_HEARTBEAT = 0x180, 0x280, 0x300, 0x400, 0x700
+_XY = struct.Struct("<ff")
+_TH = struct.Struct("<fB")
+_HB = struct.Struct("<BBBBB")
+_PF = struct.Struct("<ff")
+#: PoseXY/PoseTheta bounds of wmr.dbc
+POSE_LIMIT = 1.0e6
+
+
+def localisation_ids(node_id: int) -> dict[str, int]:
+    return {"PoseXY": FC_POSE_XY | node_id, "PoseTheta": FC_POSE_THETA | node_id,
+            "PlantFaultMass": FC_FAULT_MASS | node_id, "PlantFaultLoss": FC_FAULT_LOSS | node_id,
+            "Heartbeat": FC_HEARTBEAT | node_id}
+
+
+def decode_pose_xy(data: bytes) -> tuple[float, float]:
+    if len(data) != 8:
+        raise ValueError(f"PoseXY: expected 8 bytes, got {len(data)}")
+    x, y = _XY.unpack(data)
+    if not (abs(x) <= POSE_LIMIT and abs(y) <= POSE_LIMIT):  # also NaN
+        raise ValueError(f"PoseXY: out of range ({x!r}, {y!r})")
+    return x, y
+
+
+def decode_pose_theta(data: bytes) -> tuple[float, int]:
+    if len(data) != 5:
+        raise ValueError(f"PoseTheta: expected 5 bytes, got {len(data)}")
+    th, c = _TH.unpack(data)
+    if not abs(th) <= POSE_LIMIT:
+        raise ValueError(f"PoseTheta: out of range {th!r}")
+    return th, c
+
+
+def encode_pose(x: float, y: float, theta: float, counter: int) -> tuple[bytes, bytes]:
+    return _XY.pack(x, y), _TH.pack(theta, counter & 0xFF)
+
+
+def decode_localisation_heartbeat(data: bytes) -> dict[str, int]:
+    """The simulated localisation node's heartbeat (wmr.dbc ``HeartbeatDrive`` layout; byte 0
+    is the CANopen NMT state, so a CANopen master reads it as a heartbeat too)."""
+    if len(data) != 5:
+        raise ValueError(f"localisation heartbeat: expected 5 bytes, got {len(data)}")
+    n, mode, flags, chans, seq = _HB.unpack(data)
+    return {"nmt_state": n, "drive_mode": mode, "fault_flags": flags, "plant_channels": chans,
+            "config_seq": seq}
+
+
+def encode_localisation_heartbeat(nmt_state: int, fault_flags: int, plant_channels: int) -> bytes:
+    return _HB.pack(nmt_state, 0, fault_flags, plant_channels, 0)
+
+
+def decode_plant_fault(fc: int, data: bytes) -> dict[str, float]:
+    name = "PlantFaultMass" if fc == FC_FAULT_MASS else "PlantFaultLoss"
+    if len(data) != 8:
+        raise ValueError(f"{name}: expected 8 bytes, got {len(data)}")
+    a, b = _PF.unpack(data)
+    if not (math.isfinite(a) and math.isfinite(b)):
+        raise ValueError(f"{name}: non-finite value ({a!r}, {b!r})")
+    ca, cb = PLANT_FAULT_FRAMES[name]
+    return {ca: a, cb: b}
+
+
+def encode_plant_fault(name: str, values: dict[str, float]) -> bytes:
+    ca, cb = PLANT_FAULT_FRAMES[name]
+    return _PF.pack(values.get(ca, 0.0), values.get(cb, 0.0))
+
+
+class Odometry:
+    """Controller-side wheel odometry: the pose integrated from the wheel-side body
+    velocities reported at the end of each interval, with their mean over the interval
+    (trapezoid, exact in heading for a constant acceleration) along an arc (the heading at
+    mid-interval). Pure; time enters as ``dt_s``."""
+
+    __slots__ = ("x", "y", "th", "v", "w")
+
+    def __init__(self, x_m: float = 0.0, y_m: float = 0.0, theta_rad: float = 0.0,
+                 v_mps: float = 0.0, omega_radps: float = 0.0):
+        self.x, self.y, self.th = x_m, y_m, theta_rad
+        self.v, self.w = v_mps, omega_radps
+
+    def update(self, v_mps: float, omega_radps: float, dt_s: float) -> tuple[float, float, float]:
+        vm = 0.5 * (self.v + v_mps)
+        dth = 0.5 * (self.w + omega_radps) * dt_s
+        self.v, self.w = v_mps, omega_radps
+        mid = self.th + 0.5 * dth
+        if abs(dth) > 1e-9:
+            chord = vm * dt_s * math.sin(0.5 * dth) / (0.5 * dth)
+        else:
+            chord = vm * dt_s
+        self.x += chord * math.cos(mid)
+        self.y += chord * math.sin(mid)
+        self.th += dth
+        return self.x, self.y, self.th

@@ -1,0 +1,231 @@
+"""Profile ``odrive``: ODrive axes speaking CAN Simple (firmware 0.5 or 0.6, ``odrive.firmware``;
+layouts in ``configs/can/odrive_cansimple_0_5.dbc`` / ``..._0_6.dbc``). See ``docs/drives.md``.
+
+Bring-up (per axis, at :meth:`start`): Clear_Errors, Set_Controller_Mode (torque control,
+passthrough input), Set_Limits, Set_Input_Torque 0, Set_Axis_State CLOSED_LOOP_CONTROL,
+confirmed by the heartbeat's axis state (and no axis error) within ``odrive.state_timeout_s``;
+the first wheel speeds by an RTR request of Get_Encoder_Estimates.
+Cyclic: Set_Input_Torque per wheel (motor N m = wheel N m / (direction * gear ratio),
+clamped to ``odrive.torque_limit_nm``); the answer is Get_Encoder_Estimates of both axes
+(turns/s of the motor) and, with ``pose.source = "can"``, the pose. ODrive has no SYNC:
+against real axes the link runs on the wall clock; the simulated axes' lockstep mode (one
+plant step per pair of torque commands) is for tests only.
+Supervision: a heartbeat silent for ``odrive.heartbeat_timeout_s``, an axis error or an axis
+leaving CLOSED_LOOP_CONTROL in the heartbeat (named by its error bits), each a safe stop.
+Stop: torque 0, then Set_Axis_State IDLE.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from typing import Any, Callable
+
+import can
+
+from wmr_hil.exceptions import LinkInitializationError
+from wmr_hil.signals import Measurement
+
+from .. import odrive_proto as op
+from ..odrive_config import OdriveConfig, load_odrive_config
+from .realdrive import RealDriveProfile
+
+log = logging.getLogger(__name__)
+
+_K_HB, _K_ENC, _K_ERR = range(3)
+
+
+class OdriveProfile(RealDriveProfile):
+    name = "odrive"
+    SECTIONS = ("odrive", "wheels", "pose", "sim")
+
+    @classmethod
+    def load_config(cls, sections: dict[str, Any], base_dir: Any) -> tuple[Any, list[str]]:
+        return load_odrive_config(sections, base_dir)
+
+    def __init__(self, link: Any, config: OdriveConfig | None):
+        if config is None:
+            raise LinkInitializationError("link.profile odrive: no [odrive] configuration was loaded")
+        super().__init__(link, config, config.heartbeat_timeout_s, config.heartbeat_period_ms / 1e3)
+        self.config = config
+        self.fw = config.firmware
+        ids = [w.node_id for w in self.wheels]
+        self._kind: dict[int, tuple[int, int]] = {}
+        for k, n in enumerate(ids):
+            self._kind[op.frame_id(n, op.HEARTBEAT)] = (_K_HB, k)
+            self._kind[op.frame_id(n, op.GET_ENCODER_ESTIMATES)] = (_K_ENC, k)
+            if self.fw == "0.6":
+                self._kind[op.frame_id(n, op.GET_ERROR)] = (_K_ERR, k)
+        self._own = {op.frame_id(n, c) for n in ids for c in range(32)}
+        self._torque_ids = [op.frame_id(n, op.SET_INPUT_TORQUE) for n in ids]
+        #: motor N m per wheel N m, and wheel rad/s per motor turn/s, per wheel
+        self._tau_k = [1.0 / (w.direction * w.gear_ratio) for w in self.wheels]
+        self._vel_k = [2.0 * 3.141592653589793 * w.direction / w.gear_ratio for w in self.wheels]
+        self._lim = config.torque_limit_nm
+        self.axis_state: list[int | None] = [None, None]
+        self.axis_error = [0, 0]
+        self.active_errors = [0, 0]
+        self.position_turns = [0.0, 0.0]
+        self._got_enc = [False, False]
+
+    # -- set-up ----------------------------------------------------------------------------
+    def make_sim(self, plant_factory: Callable[[], Any], bus: can.BusABC | None = None) -> Any:
+        from ..sim import make_sim
+        return make_sim(self.link.settings, plant_factory, bus, self.link.dt_s)
+
+    def sim_command(self) -> list[str]:
+        from ..simcli import sim_cli_args
+        return ["odrive", *sim_cli_args(self.link)]
+
+    def _send(self, k: int, cmd: int, data: bytes, remote: bool = False) -> None:
+        self.link._send(can.Message(arbitration_id=op.frame_id(self.wheels[k].node_id, cmd),
+                                    is_extended_id=False, is_rx=False, data=data,
+                                    is_remote_frame=remote, dlc=8 if remote else len(data)))
+
+    def attach(self) -> None:
+        """Both axes' heartbeats (and the localisation node's, with ``pose.source = "can"``)."""
+        lk = self.link
+        s = lk.settings
+        deadline = time.monotonic() + s.start_timeout_s
+        with self.pumping():
+            while None in self.axis_state:
+                lk._check_process()
+                if time.monotonic() > deadline:
+                    missing = [self._who(k) for k in range(2) if self.axis_state[k] is None]
+                    raise LinkInitializationError(
+                        f"odrive: no heartbeat from {', '.join(missing)} on {s.interface} "
+                        f"'{s.channel}' within {s.start_timeout_s} s (firmware {self.fw} layout)")
+                time.sleep(0.002)
+            self._wait_localisation(deadline)
+        lk._error = None
+
+    def start(self) -> Measurement:
+        cfg = self.config
+        self._cyclic = False
+        self._hb_deadline = float("inf")
+        self._pxy = self._pth = None
+        with self.pumping():
+            for k in range(2):
+                self._send(k, op.CLEAR_ERRORS, op.clear_errors_payload(self.fw))
+                self._send(k, op.SET_CONTROLLER_MODE,
+                           op.encode_controller_mode(op.CONTROL_TORQUE, op.INPUT_PASSTHROUGH))
+                self._send(k, op.SET_LIMITS, op.encode_pair_f32(cfg.velocity_limit_turns_s, cfg.current_limit_a))
+                self._send(k, op.SET_INPUT_TORQUE, op.encode_torque(0.0))
+                self._send(k, op.SET_AXIS_STATE, op.encode_u32(op.AXIS_CLOSED_LOOP))
+            for k in range(2):
+                self._wait(lambda: self.axis_state[k] == op.AXIS_CLOSED_LOOP and not self.axis_error[k],
+                           cfg.state_timeout_s, lambda: self._state_text(k, "did not reach CLOSED_LOOP_CONTROL"))
+            self._got_enc = [False, False]
+            for k in range(2):
+                self._send(k, op.GET_ENCODER_ESTIMATES, b"", remote=True)
+            self._wait(lambda: all(self._got_enc), cfg.state_timeout_s,
+                       lambda: "odrive: no answer to the RTR of Get_Encoder_Estimates from "
+                               + ", ".join(self._who(k) for k in range(2) if not self._got_enc[k]))
+            wl, wr = self._wl, self._wr
+            x, y, th = self._initial_pose(cfg.state_timeout_s)
+        return self._begin_cyclic(x, y, th, wl, wr)
+
+    def _state_text(self, k: int, what: str) -> str:
+        st = self.axis_state[k]
+        return (f"{self._who(k)}: {what} (heartbeat axis state {op.AXIS_STATES.get(st, st)}, axis error "
+                f"0x{self.axis_error[k]:08X}: {op.error_names(self.axis_error[k], self.fw)})")
+
+    # -- the cycle (hot path) --------------------------------------------------------------
+    def send_cycle(self, tau_left_nm: float, tau_right_nm: float) -> None:
+        if self._pf_dirty:
+            self._send_plant_faults()
+        k, lim, send = self._tau_k, self._lim, self.link._send
+        ml = tau_left_nm * k[0]
+        mr = tau_right_nm * k[1]
+        ml = 0.0 if ml != ml else max(-lim, min(lim, ml))  # NaN -> 0
+        mr = 0.0 if mr != mr else max(-lim, min(lim, mr))
+        send(can.Message(arbitration_id=self._torque_ids[0], is_extended_id=False, is_rx=False,
+                         data=op.encode_torque(ml)))
+        self._mark_tx()
+        send(can.Message(arbitration_id=self._torque_ids[1], is_extended_id=False, is_rx=False,
+                         data=op.encode_torque(mr)))
+
+    def on_frame(self, f: can.Message) -> bool:
+        fid = f.arbitration_id
+        spec = None if (f.is_extended_id or f.is_remote_frame) else self._kind.get(fid)
+        data = f.data
+        try:
+            if spec is None:
+                if f.is_extended_id or f.is_remote_frame or not self._on_loc_frame(fid, data):
+                    if fid in self._own and not f.is_extended_id:
+                        self.link.counts["unexpected"] += 1  # our own commands (another host?)
+                    else:
+                        self.link.counts["unknown_id"] += 1
+                    return False
+                if fid != self._pose_th_id:
+                    return False
+            else:
+                kind, k = spec
+                if kind == _K_ENC:
+                    pos, vel = op.decode_encoder_estimates(data)
+                    self.position_turns[k] = pos
+                    self._got_enc[k] = True
+                    if k == 0:
+                        self._wl = vel * self._vel_k[0]
+                    else:
+                        self._wr = vel * self._vel_k[1]
+                elif kind == _K_HB:
+                    self._on_heartbeat(k, *op.decode_heartbeat(data, self.fw), f.timestamp)
+                    return False
+                else:
+                    self.active_errors[k] = op.decode_get_error(data)[0]
+                    return False
+        except ValueError:
+            self.link.counts["bad_payload"] += 1
+            return False
+        return self._try_complete(f)
+
+    def _on_heartbeat(self, k: int, err: int, state: int, ts: float) -> None:
+        self.axis_state[k] = state
+        self.axis_error[k] = err
+        self._heartbeat_seen(k, ts)
+        if self._cyclic:
+            if err:
+                self.link._fail(f"{self._who(k)}: axis error 0x{err:08X} ({op.error_names(err, self.fw)}) "
+                                f"in the heartbeat (axis state {op.AXIS_STATES.get(state, state)}); "
+                                f"stopping the run")
+            elif state != op.AXIS_CLOSED_LOOP:
+                self.link._fail(f"{self._who(k)}: the heartbeat shows axis state "
+                                f"{op.AXIS_STATES.get(state, state)}, not CLOSED_LOOP_CONTROL; stopping the run")
+
+    # -- stop ------------------------------------------------------------------------------
+    def command_zero(self) -> None:
+        for tid in self._torque_ids:
+            self.link._send_quiet(can.Message(arbitration_id=tid, is_extended_id=False, is_rx=False,
+                                              data=op.encode_torque(0.0)))
+
+    def stop(self) -> None:
+        """Torque 0, then Set_Axis_State IDLE."""
+        self._cyclic = False
+        self.command_zero()
+        for w in self.wheels:
+            self.link._send_quiet(can.Message(arbitration_id=op.frame_id(w.node_id, op.SET_AXIS_STATE),
+                                              is_extended_id=False, is_rx=False,
+                                              data=op.encode_u32(op.AXIS_IDLE)))
+
+    # -- reporting -------------------------------------------------------------------------
+    def schedule(self) -> dict[str, Any]:
+        per = [("Set_Input_Torque left", 4), ("Set_Input_Torque right", 4),
+               ("Get_Encoder_Estimates left", 8), ("Get_Encoder_Estimates right", 8)]
+        pose, on_change = self._pose_schedule()
+        hz = 1000.0 / self.config.heartbeat_period_ms
+        return {"per_tick": per + pose, "periodic": [("Heartbeat left", 8, hz), ("Heartbeat right", 8, hz)],
+                "on_change": on_change}
+
+    def report(self) -> list[dict[str, Any]]:
+        out = []
+        for k, w in enumerate(self.wheels):
+            st = self.axis_state[k]
+            out.append({"drive": self._who(k), "wheel": w.name, "node_id": w.node_id,
+                        "firmware": self.fw, "axis_state": op.AXIS_STATES.get(st, st),
+                        "axis_error": f"0x{self.axis_error[k]:08X} ({op.error_names(self.axis_error[k], self.fw)})",
+                        "heartbeat_ms": self.config.heartbeat_period_ms})
+        return out
+
+    def stats(self) -> dict[str, Any]:
+        return {"cycles": self._cycle}

@@ -1,0 +1,275 @@
+"""What the real-drive profiles (``cia402``, ``odrive``) share: the pose source (the
+localisation node's frames, or controller-side odometry), the simulated localisation node's
+heartbeat and plant-fault frames, a heartbeat consumer per drive, and the receive thread
+used only while a bring-up step blocks (SDO, waiting for a state).
+
+Per tick a subclass stores both wheels' speeds (``_wl``/``_wr``, rad/s in the paper's
+convention) and calls :meth:`_try_complete` on the frame that may complete the cycle.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import threading
+import time
+from typing import Any, Callable, Iterator
+
+import can
+
+from wmr_hil.exceptions import LinkInitializationError
+
+from ..drives_config import WHEELS
+from ..plants import channels_of
+from ..pose import (
+    Odometry,
+    decode_localisation_heartbeat,
+    decode_pose_theta,
+    decode_pose_xy,
+    encode_plant_fault,
+    localisation_ids,
+)
+from ..settings import FAULT_PLANT, PLANT_FAULT_FRAMES
+from .base import DriveProfile
+
+
+class RealDriveProfile(DriveProfile):
+    """Base of the profiles that talk to one drive (node) per wheel."""
+
+    SECTIONS = ("wheels", "pose", "sim")
+    supervise_every_tick = True
+
+    def __init__(self, link: Any, config: Any, heartbeat_timeout_s: float, heartbeat_period_s: float):
+        super().__init__(link, config)
+        self.wheels = [config.wheels[w] for w in WHEELS]
+        self.use_pose = config.pose.source == "can"
+        self._lockstep = link.settings.mode == "lockstep"
+        self._loc_kind: dict[int, int] = {}
+        if self.use_pose:
+            loc = localisation_ids(config.pose.localisation_node_id)
+            self._pose_xy_id, self._pose_th_id, self._loc_hb_id = loc["PoseXY"], loc["PoseTheta"], loc["Heartbeat"]
+            self._pf_ids = {"PlantFaultMass": loc["PlantFaultMass"], "PlantFaultLoss": loc["PlantFaultLoss"]}
+        else:
+            self._pose_xy_id = self._pose_th_id = self._loc_hb_id = -1
+        self._odo = Odometry()
+        self._wl: float | None = None
+        self._wr: float | None = None
+        self._pxy: tuple | None = None
+        self._pth: tuple | None = None
+        self._cycle = 0
+        self._last_c: int | None = None
+        self._expect: int | None = None
+        self._tx_wall = 0.0
+        self._last_tx_ns = 0
+        self._prev_tx_ns = 0
+        self._cyclic = False
+        self.loc_state: dict[str, int] | None = None
+        self._pf_values: dict[str, float] = {}
+        self._pf_dirty: set[str] = set()
+        self._hb_last = [0, 0]
+        self._hb_active = [0.0, 0.0]
+        self._hb_cap_s = heartbeat_period_s
+        self._last_rx_ts = 0.0
+        self._hb_deadline = float("inf")
+        self._hb_timeout_s = heartbeat_timeout_s
+        self._hb_timeout_ns = int(heartbeat_timeout_s * 1e9)
+
+    def _who(self, k: int) -> str:
+        w = self.wheels[k]
+        return f"{self.name} drive {w.name} (node {w.node_id})"
+
+    # -- bring-up helpers ------------------------------------------------------------------
+    @contextlib.contextmanager
+    def pumping(self) -> Iterator[None]:
+        """A receive thread while a blocking bring-up step runs; the cyclic phase receives
+        on the caller's thread only."""
+        stop = threading.Event()
+        lk = self.link
+
+        def run() -> None:
+            while not stop.is_set():
+                lk._recv_one(0.005)
+
+        th = threading.Thread(target=run, name=f"{self.name}-bringup", daemon=True)
+        th.start()
+        try:
+            yield
+        finally:
+            stop.set()
+            th.join()
+
+    def _wait(self, cond: Callable[[], bool], timeout_s: float, what: Callable[[], str]) -> None:
+        end = time.monotonic() + timeout_s
+        while not cond():
+            if self.link._error is not None:
+                self.link._raise_error()
+            if time.monotonic() > end:
+                raise LinkInitializationError(f"{what()} within {timeout_s} s")
+            time.sleep(0.001)
+
+    def _wait_localisation(self, deadline: float) -> None:
+        """Pose from the bus: the localisation node's heartbeat tells the plant channels."""
+        if not self.use_pose:
+            self.plant_channels = frozenset()
+            return
+        while self.loc_state is None:
+            self.link._check_process()
+            if time.monotonic() > deadline:
+                raise LinkInitializationError(
+                    f"{self.name}: no heartbeat from the localisation node "
+                    f"{self.config.pose.localisation_node_id} (frame id 0x{self._loc_hb_id:X}, "
+                    f"pose.source = \"can\") within {self.link.settings.start_timeout_s} s")
+            time.sleep(0.002)
+        self.plant_channels = channels_of(self.loc_state["plant_channels"])
+
+    def _initial_pose(self, timeout_s: float) -> tuple[float, float, float]:
+        if self.use_pose:
+            self._wait(lambda: self._pxy is not None and self._pth is not None, timeout_s,
+                       lambda: f"{self.name}: no pose from the localisation node "
+                               f"{self.config.pose.localisation_node_id} at the start")
+            return self._pxy[0], self._pxy[1], self._pth[0]
+        i = self.link.initial
+        return i.x_m, i.y_m, i.theta_rad
+
+    def _begin_cyclic(self, x: float, y: float, th: float, wl: float, wr: float) -> Any:
+        lk = self.link
+        self._odo = Odometry(x, y, th, lk._r * (wl + wr) * 0.5, lk._r * (wl - wr) / (2.0 * lk._R))
+        # the last pose seen (a simulated bench on its own clock may have stepped already)
+        self._last_c = self._pth[1] if self._pth is not None else 0
+        self._wl = self._wr = None
+        self._pxy = self._pth = None
+        self._expect = None
+        self._cycle = 0
+        self._last_tx_ns = time.monotonic_ns()
+        now = time.monotonic_ns()
+        self._hb_last = [now, now]
+        self._hb_active = [0.0, 0.0]
+        self._last_rx_ts = time.time()
+        self._hb_deadline = now + self._hb_timeout_ns
+        self._cyclic = True
+        self.link._complete(x, y, th, wl, wr, 0.0, 0.0, True)
+        return self.link._latest
+
+    # -- frames of the localisation node ---------------------------------------------------
+    def _on_loc_frame(self, fid: int, data: bytes) -> bool:
+        """PoseXY/PoseTheta/heartbeat of the localisation node; True when it was one."""
+        if fid == self._pose_th_id:
+            self._pth = decode_pose_theta(data)
+        elif fid == self._pose_xy_id:
+            self._pxy = decode_pose_xy(data)
+        elif fid == self._loc_hb_id:
+            d = decode_localisation_heartbeat(data)
+            self.loc_state = d
+            if self._cyclic and d["fault_flags"] & FAULT_PLANT:
+                self.link._fail(f"{self.name}: the localisation node "
+                                f"{self.config.pose.localisation_node_id} reports a plant error; "
+                                f"stopping the run")
+        else:
+            return False
+        return True
+
+    def _try_complete(self, f: can.Message) -> bool:
+        """The cycle is complete when both wheels (and, from the bus, the pose of this cycle)
+        are in: hand the measurement to the link."""
+        if not self._cyclic or self._wl is None or self._wr is None:
+            return False
+        lk = self.link
+        wl, wr = self._wl, self._wr
+        if self.use_pose:
+            pth, pxy = self._pth, self._pxy
+            if pth is None or pxy is None:
+                return False
+            c = pth[1]
+            if self._expect is not None:
+                if c != self._expect:
+                    lk.counts["stale"] += 1
+                    self._pth = None
+                    return False
+            elif self._last_c is not None and (c - self._last_c) & 0xFF != 1:
+                step = (c - self._last_c) & 0xFF  # wall: cycles of the drives' own we never saw
+                if step == 0 or step >= 128:
+                    lk.counts["stale" if step else "duplicate"] += 1
+                    self._pth = None
+                    return False
+                lk.frames_lost += step - 1
+            self._last_c = c
+            x, y, th = pxy[0], pxy[1], pth[0]
+        else:
+            dt = lk.dt_s if self._lockstep else (self._last_tx_ns - self._prev_tx_ns) * 1e-9
+            x, y, th = self._odo.update(lk._r * (wl + wr) * 0.5, lk._r * (wl - wr) / (2.0 * lk._R), dt)
+        self._wl = self._wr = self._pxy = self._pth = None
+        if self._lockstep:  # the drives' active time since their heartbeats (see supervise)
+            d = f.timestamp - self._last_rx_ts
+            if d > 0.0:
+                d = min(d, self._hb_cap_s)
+                a = self._hb_active
+                a[0] += d
+                a[1] += d
+        self._last_rx_ts = f.timestamp
+        lk._complete(x, y, th, wl, wr, f.timestamp, self._tx_wall, self._expect is not None)
+        return True
+
+    def _mark_tx(self) -> None:
+        """Called by ``send_cycle`` as the cycle's last frame goes out."""
+        self._cycle = c = self._cycle + 1
+        if self._lockstep:
+            self._expect = c & 0xFF
+        self._tx_wall = time.time()
+        self._prev_tx_ns, self._last_tx_ns = self._last_tx_ns, time.monotonic_ns()
+
+    # -- heartbeat consumer ----------------------------------------------------------------
+    def _heartbeat_seen(self, k: int, frame_ts: float) -> None:
+        self._hb_last[k] = time.monotonic_ns()
+        self._hb_active[k] = 0.0
+        self._hb_deadline = min(self._hb_last) + self._hb_timeout_ns if self._cyclic else float("inf")
+
+    def supervise(self, now_ns: int) -> None:
+        """The heartbeat consumer. On the wall clock: a drive silent for the timeout. In
+        lockstep, on the drives' own timeline: the time over which a drive kept answering
+        (the answers' timestamps, each gap counted at most one heartbeat period) while its
+        heartbeat did not come. A stall of this host, the simulated drives with it, is so
+        not taken for a dead drive; a drive dead altogether is the response timeout."""
+        if not self._cyclic:
+            return
+        if self._lockstep:
+            a = self._hb_active
+            k = 0 if a[0] >= a[1] else 1
+            gap_s = a[k]
+            if gap_s <= self._hb_timeout_s:
+                return
+        elif now_ns > self._hb_deadline:
+            k = 0 if self._hb_last[0] <= self._hb_last[1] else 1
+            gap_s = (now_ns - self._hb_last[k]) * 1e-9
+        else:
+            return
+        self.link._fail(
+            f"{self._who(k)}: no heartbeat for {gap_s * 1e3:.0f} ms (consumer timeout "
+            f"{self.name}.heartbeat_timeout_s = {self._hb_timeout_s} s); stopping the run")
+        self._hb_deadline = float("inf")
+        self._cyclic = False
+
+    def timeout_message(self, timeout_s: float, t_s: float) -> str:
+        got = [n for n, v in (("left wheel", self._wl), ("right wheel", self._wr),
+                              ("PoseXY", self._pxy), ("PoseTheta", self._pth)) if v is not None]
+        ids = ", ".join(str(w.node_id) for w in self.wheels)
+        return (f"can: no feedback for cycle {self._cycle} from the {self.name} drives (nodes {ids}) "
+                f"within link.response_timeout_s = {timeout_s} s (at t = {t_s:.6f} s; had "
+                f"{', '.join(got) or 'no frame'})")
+
+    # -- plant-side channels (a simulated localisation node only) --------------------------
+    def set_plant_input(self, channel: str, value: float) -> None:
+        v = float(value)
+        if self._pf_values.get(channel) != v:
+            self._pf_values[channel] = v
+            self._pf_dirty.add(channel)
+
+    def _send_plant_faults(self) -> None:
+        for frame, chans in PLANT_FAULT_FRAMES.items():
+            if self._pf_dirty.intersection(chans):
+                self.link._send(can.Message(arbitration_id=self._pf_ids[frame], is_extended_id=False,
+                                            data=encode_plant_fault(frame, self._pf_values), is_rx=False))
+        self._pf_dirty.clear()
+
+    def _pose_schedule(self) -> tuple[list, list]:
+        if not self.use_pose:
+            return [], []
+        return [("PoseXY", 8), ("PoseTheta", 5)], [("PlantFaultMass", 8), ("PlantFaultLoss", 8)]
