@@ -19,7 +19,8 @@ from pathlib import Path
 from typing import Any
 
 from wmr_hil.exceptions import ConfigError, LinkInitializationError
-from wmr_hil.params import InitialState, RobotParams
+from wmr_hil.inputs import number
+from wmr_hil.params import RobotParams
 
 from .plants import make_plant_factory
 from .settings import _CHOICES, CAN_CONFIG_DIR, load_settings
@@ -51,7 +52,7 @@ def add_sim_arguments(p: argparse.ArgumentParser, profile: str) -> None:
     p.add_argument("--link-config", help=f"link config (default: configs/can/{DEFAULT_LINK_CONFIG[profile]})")
     p.add_argument("--interface", help="python-can interface (default from the link config)")
     p.add_argument("--channel", help="channel, e.g. vcan0")
-    p.add_argument("--bitrate", type=int, help="bit/s (interfaces that set it)")
+    p.add_argument("--bitrate", type=number(int, ge=10_000, le=1_000_000), help="bit/s (interfaces that set it)")
     p.add_argument("--mode", choices=_CHOICES["mode"],
                    help="lockstep: one plant step per cycle; wall: the drives' own clock")
     p.add_argument("--plant", choices=_CHOICES["plant"], help="what the drives serve (default: fmu)")
@@ -59,10 +60,11 @@ def add_sim_arguments(p: argparse.ArgumentParser, profile: str) -> None:
     p.add_argument("--robot", help="robot file (default: configs/robot.toml)")
     p.add_argument("--robot-json", help=argparse.SUPPRESS)
     p.add_argument("--initial-json", help="initial state as JSON, e.g. '{\"x_m\": 0.0}'")
-    p.add_argument("--rk4-step-s", type=float, default=1e-3, help="plant RK4 step [s]")
-    p.add_argument("--dt-s", type=float, default=1e-3,
+    p.add_argument("--rk4-step-s", type=number(float, gt=0, le=1.0), default=1e-3, help="plant RK4 step [s]")
+    p.add_argument("--dt-s", type=number(float, gt=0, le=4.0), default=1e-3,
                    help="lockstep: the plant step per torque pair (ODrive; CiA 402 takes 0x60C2)")
-    p.add_argument("--duration", type=float, help="serve this long [s], then exit (default: until stopped)")
+    p.add_argument("--duration", type=number(float, gt=0, le=1e6),
+                   help="serve this long [s], then exit (default: until stopped)")
     p.set_defaults(sim_profile=profile)
 
 
@@ -77,17 +79,10 @@ def sim_main(args: argparse.Namespace) -> int:
         raise ConfigError(f"link.profile: {cfg} is for profile {s.profile!r}, not {profile!r}")
     if s.interface == "virtual":
         log.warning("bridge %s: the virtual interface reaches this process only", profile)
-    try:
-        if args.robot_json:
-            robot = RobotParams(**json.loads(args.robot_json))
-        elif args.robot:
-            from wmr_hil.config import load_robot
-            robot = load_robot(args.robot)
-        else:
-            robot = RobotParams()
-        initial = InitialState(**json.loads(args.initial_json)) if args.initial_json else InitialState()
-    except (TypeError, ValueError) as exc:
-        raise ConfigError(f"--robot-json/--initial-json: {exc}") from exc
+    from wmr_hil.config import initial_from_json, load_robot, robot_from_json
+    robot = (robot_from_json(args.robot_json) if args.robot_json else
+             load_robot(args.robot) if args.robot else RobotParams())
+    initial = initial_from_json(args.initial_json)
     factory = make_plant_factory(s.plant, robot, initial, args.plant_config, args.rk4_step_s)
     sim = make_sim(s, factory, dt_s=args.dt_s)
 
