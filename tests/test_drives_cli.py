@@ -88,3 +88,12 @@ def test_drives_check_names_a_drive_that_does_not_come_up(tmp_path):
                       cia402={"state_timeout_s": 0.2})
     code, _, err = run_cli("drives", "check", "--link-config", str(cfg), "--plant", "reference")
     assert code == 1 and "cia402 drive right (node 2): 0x6061 shows mode 9, not 10" in err
+
+
+def test_validate_recognises_the_drive_configs_and_the_odrive_dbcs():
+    files = [str(CAN_CONFIG_DIR / n) for n in ("cia402.toml", "odrive.toml", "odrive_cansimple_0_5.dbc",
+                                              "odrive_cansimple_0_6.dbc")]
+    code, out, err = run_cli("validate", *files)
+    assert code == 0, err
+    assert "left node 1 (direction +1, gear 10), right node 2 (direction -1, gear 10); pose from localisation node 3" in out
+    assert "ODrive CAN Simple, firmware 0.5 layout" in out and "firmware 0.6 layout" in out

@@ -304,3 +304,62 @@ def test_odometry_cannot_serve_a_scenario_with_plant_faults(tmp_path):
     link = make_link(tmp_path, "odrive", sections={"pose": {"source": "odometry"}})
     with pytest.raises(UnsupportedChannelError, match="v_loss_frac"):
         run(link, faults=[FaultSpec("v_loss_frac", "plant", 0.5, 1.0, value=0.2)])
+
+
+# -- the simulated drives themselves ---------------------------------------------------------------
+
+def test_simulated_cia402_drive_applies_torque_only_in_operation_enabled_cst():
+    from wmr_hil.bridges.can import cia402_objects as co
+    from wmr_hil.bridges.can.settings import CAN_CONFIG_DIR, load_settings
+    from wmr_hil.bridges.can.sim import make_sim
+    s = load_settings(CAN_CONFIG_DIR / "cia402.toml", channel=f"sim-{uuid.uuid4().hex[:6]}", plant="reference")
+    sim = make_sim(s, lambda: ReferencePlantLink(ROBOT, INITIAL, 1e-3))
+    try:
+        d = sim.drives[1]  # the right drive: direction -1, gear 10
+        d.nmt, d.mode, d.target = 0x05, co.MODE_CST, 500  # 500 per mille of 1 N m at the motor
+        for state in (co.SWITCH_ON_DISABLED, co.READY_TO_SWITCH_ON, co.SWITCHED_ON, co.QUICK_STOP_ACTIVE, co.FAULT):
+            d.state = state
+            assert d.wheel_torque() == 0.0 and d.applied_permille == 0, state
+        d.state = co.OPERATION_ENABLED
+        assert d.wheel_torque() == pytest.approx(-10 * 0.5) and d.applied_permille == 500
+        d.target = 5000  # clamped to 0x6072 = 2000 per mille
+        assert d.wheel_torque() == pytest.approx(-10 * 2.0)
+        d.mode = 9  # not CST: no torque
+        assert d.wheel_torque() == 0.0
+    finally:
+        sim.stop()
+
+
+class _FailingPlant(ReferencePlantLink):
+    """A plant whose step fails at its 150th call (an FMU error, say)."""
+
+    def __init__(self, *a, **kw):
+        super().__init__(*a, **kw)
+        self.n = 0
+
+    def exchange(self, tl, tr, dt):
+        self.n += 1
+        if self.n == 150:
+            raise RuntimeError("fmi2DoStep returned fmi2Error")
+        return super().exchange(tl, tr, dt)
+
+
+@pytest.mark.parametrize("profile, match", [
+    ("cia402", "cia402 drive left (node 1): EMCY 0xFF00 (device specific)"),
+    ("odrive", "odrive drive left (node 0): axis error")])
+def test_a_plant_error_in_the_simulated_drives_is_a_safe_stop(tmp_path, profile, match):
+    """The simulated side as an external node on the bus, serving a plant that fails."""
+    from wmr_hil.bridges.can.settings import load_settings
+    from wmr_hil.bridges.can.sim import make_sim
+    from drives_helpers import link_config
+    cfg = link_config(tmp_path, profile, link={"node": "external"})
+    ch = f"ext-{uuid.uuid4().hex[:6]}"
+    sim = make_sim(load_settings(cfg, channel=ch), lambda: _FailingPlant(ROBOT, INITIAL, 1e-3)).start_thread()
+    try:
+        from wmr_hil.bridges.can import CanLink
+        link = CanLink(ROBOT, INITIAL, DT, link_config=cfg, channel=ch)
+        exc, res = expect_stop(link)
+        assert match in str(exc)
+        assert 148 <= res.ticks <= 151
+    finally:
+        sim.stop()

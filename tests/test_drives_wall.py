@@ -31,12 +31,30 @@ def test_wall_clock_run_loses_no_cycle(tmp_path, profile):
     assert st["lost"] == 0  # the pose counter of every cycle followed the one before
     if profile == "cia402":
         # every SYNC the drives took was answered and its answer used (+1: the initial
-        # measurement); the last few SYNCs may still be queued at the drives when the
-        # link stops them after the run
+        # measurement; the counters above say no cycle between was missed); the last few
+        # SYNCs may still be queued at the drives, or their answers in flight, when the
+        # run ends and the link stops them
         assert res.ticks - 3 <= node["syncs"] <= res.ticks
-        assert st["measurements"] - 1 in (node["syncs"], node["syncs"] - 1)
+        assert node["syncs"] - 3 <= st["measurements"] - 1 <= node["syncs"]
     else:
         # every torque pair reached the axes; the axes' own cycles all arrived (counters
         # above), but for those after the last exchange (the axes run until shut down)
         assert node["rx"] >= 2 * res.ticks
         assert node["steps"] - 20 <= st["measurements"] - 1 <= node["steps"]
+
+
+@pytest.mark.parametrize("profile", PROFILES)
+def test_frame_faults_on_the_wall_clock(tmp_path, profile):
+    """Frame-level loss and delay through the link's bus wrapper (wall-clock runs): frames
+    lost and late, the run goes on; the losses show in the link's counters."""
+    from wmr_hil.faults import FaultSpec
+    link = make_link(tmp_path, profile, mode="wall", sections={profile: {"heartbeat_timeout_s": 1.0}})
+    faults = [FaultSpec("bus", "loss", 0.3, 1.5, probability=0.05, seed=5),
+              FaultSpec("bus", "delay", 0.3, 1.5, delay_s=0.002)]
+    met = MetricsAccumulator(0.2, 1.5, 0.75)
+    res = run_realtime(link, controller(), faults, DT, 1.5, met, handle_signals=False,
+                       watchdog_timeout_s=1.0)
+    fc = res.extra["faults"]
+    assert res.completed
+    assert fc.get("rx_loss", 0) > 0 and fc.get("tx_loss", 0) > 0
+    assert link.stats()["lost"] > 0 or link.stats()["stale_exchanges"] > 0

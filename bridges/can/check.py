@@ -15,13 +15,25 @@ def check_link_config(path: str | Path) -> dict[str, Any]:
     if p.suffix.lower() == ".dbc":
         from .protocol import Protocol
 
+        odrive = _odrive_dbc(p)
+        if odrive is not None:
+            return odrive
+
         proto = Protocol(p)
         return {"kind": "CAN database (wmr protocol)", "warnings": [], "lines": [
             f"{len(proto.db.messages)} messages; the protocol's {len(proto.msg)} are present"]}
     s = load_settings(p)
-    lines = [f"profile {s.profile}, interface {s.interface} channel '{s.channel}' at "
-             f"{s.bitrate} bit/s, mode {s.mode}, node {s.node}, plant {s.plant}, "
-             f"drive node {s.drive_node_id}, localisation node {s.localisation_node_id}"]
+    head = (f"profile {s.profile}, interface {s.interface} channel '{s.channel}' at "
+            f"{s.bitrate} bit/s, mode {s.mode}, node {s.node}, plant {s.plant}")
+    cfg = s.profile_config
+    if cfg is not None:  # a real-drive profile: its wheels and its pose source
+        wheels = ", ".join(f"{w.name} node {w.node_id} (direction {w.direction:+d}, gear {w.gear_ratio:g})"
+                           for w in cfg.wheels.values())
+        pose = (f"pose from localisation node {cfg.pose.localisation_node_id}" if cfg.pose.source == "can"
+                else "pose from odometry")
+        lines = [f"{head}, {wheels}; {pose}"]
+    else:
+        lines = [f"{head}, drive node {s.drive_node_id}, localisation node {s.localisation_node_id}"]
     if s.profile == "wmr":
         from .protocol import Protocol
 
@@ -29,3 +41,28 @@ def check_link_config(path: str | Path) -> dict[str, Any]:
         lines.append(f"  bus.dbc {s.dbc}: the protocol's {len(proto.msg)} messages present, "
                      f"frame ids " + ", ".join(f"{n} 0x{f:X}" for n, f in proto.frame_id.items()))
     return {"kind": "CAN link config", "lines": lines, "warnings": []}
+
+
+def _odrive_dbc(p: Path) -> dict[str, Any] | None:
+    """An ODrive CAN Simple DBC (it has Set_Input_Torque): its layouts against the profile's."""
+    import cantools
+
+    from . import odrive_proto as op
+    try:
+        db = cantools.database.load_file(str(p))
+    except Exception:
+        return None  # not for us: the wmr check says what is wrong
+    names = {m.name: m for m in db.messages}
+    if "Set_Input_Torque" not in names:
+        return None
+    want = {"Heartbeat": op.HEARTBEAT, "Set_Axis_State": op.SET_AXIS_STATE,
+            "Get_Encoder_Estimates": op.GET_ENCODER_ESTIMATES, "Set_Controller_Mode": op.SET_CONTROLLER_MODE,
+            "Set_Input_Torque": op.SET_INPUT_TORQUE, "Clear_Errors": op.CLEAR_ERRORS}
+    from wmr_hil.exceptions import LinkConfigError
+    bad = [f"{n} (expected cmd id 0x{i:03X})" for n, i in want.items()
+           if n not in names or names[n].frame_id & 0x1F != i]
+    if bad:
+        raise LinkConfigError(f"{p}: an ODrive CAN Simple DBC lacks or misplaces {', '.join(bad)}")
+    fw = "0.6" if "Get_Torques" in names else "0.5"
+    return {"kind": f"CAN database (ODrive CAN Simple, firmware {fw} layout)", "warnings": [],
+            "lines": [f"{len(db.messages)} messages; the profile's {len(want)} at their cmd ids"]}

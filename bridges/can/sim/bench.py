@@ -206,8 +206,7 @@ class SimBench:
                 raise ValueError(f"non-finite measurement {tuple(m)}")
         except Exception as exc:
             log.error("sim bench: plant step failed: %s", exc)
-            self.plant_error = f"plant step failed: {exc}"
-            self._loc_heartbeat(time.monotonic())
+            self.plant_error = f"plant step failed: {exc}"  # the drives say so first (EMCY...)
             return None
         self.m = m
         self.steps += 1
