@@ -158,6 +158,16 @@ class _Active:
         return self.rng.random() < self.p
 
 
+def _summed(fns: list) -> Any:
+    """Several schedule entries on one channel: their values added in order, from 0.0."""
+    def value(t: float) -> float:
+        v = 0.0
+        for fn in fns:
+            v += fn(t)
+        return v
+    return value
+
+
 class FaultLayer(Link):
     """Wraps ``inner`` and applies ``faults`` (FaultSpec list) on every tick. ``robot``
     (the controller's model) gives the wheel geometry for encoder faults, and the nominal
@@ -186,6 +196,9 @@ class FaultLayer(Link):
         emulated = self.realisation.emulated
         self._plant_items = [(c, fns, inner.plant_input_setter(c)) for c, fns in self._plant.items()
                              if c not in emulated]
+        #: per plant channel, one function of t (several schedule entries summed in order)
+        self._plant_fns = [(c, fns[0] if len(fns) == 1 else _summed(fns), setter)
+                           for c, fns, setter in self._plant_items]
         self.injected = {c: 0.0 for c in self._plant}
         self._last_set: dict[str, float | None] = {c: None for c in self._plant}
         # emulated mass / inertia: torque sum and difference scaled by m/(m+dm), I/(I+dI)
@@ -248,13 +261,8 @@ class FaultLayer(Link):
             self.inner.trigger_bus_fault(kind)  # type: ignore[attr-defined]
         inj = self.injected
         last = self._last_set
-        for c, fns, setter in self._plant_items:
-            if len(fns) == 1:
-                v = fns[0](t)
-            else:
-                v = 0.0
-                for fn in fns:
-                    v += fn(t)
+        for c, fn, setter in self._plant_fns:
+            v = fn(t)
             inj[c] = v
             if v != last[c]:
                 setter(v)
