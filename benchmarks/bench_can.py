@@ -15,10 +15,11 @@ Each round (the order inside a round alternates between rounds) measures:
   the CAN link in lockstep (virtual time), case 2, ``ftc``, fault layer, metrics and
   isolation, exactly as ``wmr-hil compare case2 --plant can`` runs it (one tick: plant
   fault frames when they change, TorqueCmd, SYNC; WheelFbLeft/Right, PoseXY, PoseTheta):
-    - ``inline``: the simulated drive node served on the caller's thread (the default on
-      a virtual bus in lockstep, ``link.inline_node = true``);
-    - ``thread``: the node on its own thread (``inline_node = false``, the previous way).
-  Per tick = the median gap between consecutive ticks.
+    - ``thread``: the node on its own thread (the default, ``link.inline_node = false``);
+    - ``inline``: the simulated drive node served on the caller's thread
+      (``link.inline_node = true``).
+  Per tick = the median gap between consecutive ticks, and the mean (the run's wall time
+  per tick, which includes the scheduler's preemptions).
 After the rounds, once: the 1 kHz wall-clock loop (``run_realtime``, node thread serving the
 reference plant) for ``--wall-ticks``: command-to-feedback latency on the bus, frames lost.
 Aim (issue 14): lockstep per tick <= 1.5 x the fastest raw one-frame echo. Bounded: about
@@ -189,14 +190,21 @@ def main(argv: list[str] | None = None) -> int:
                 out, st = out
                 frames_per_tick.append((st["tx"] + st["rx"]) / n)
             rounds.add(name, median(out) / 1e3)
+            rounds.add(f"{name}.mean", sum(out) / len(out) / 1e3)
         d = rounds.data
         base = min(d[f"raw_{k}"][-1] for k in kinds)
+        base_mean = min(d[f"raw_{k}.mean"][-1] for k in kinds)
         rounds.add("baseline", base)
-        rounds.add("ratio_inline", d["lockstep_inline"][-1] / base)
-        rounds.add("ratio_thread", d["lockstep_thread"][-1] / base)
-        rounds.add("ratio_inline_vs_raw_thread", d["lockstep_inline"][-1] / d["raw_thread"][-1])
-        rounds.add("ratio_inline_vs_raw24_inline", d["lockstep_inline"][-1] / d["raw24_inline"][-1])
+        rounds.add("baseline.mean", base_mean)
+        for mode in ("thread", "inline"):
+            ls = d[f"lockstep_{mode}"][-1]
+            rounds.add(f"ratio_{mode}", ls / base)
+            rounds.add(f"ratio_{mode}.mean", d[f"lockstep_{mode}.mean"][-1] / base_mean)
+            rounds.add(f"ratio_{mode}_vs_raw_thread", ls / d["raw_thread"][-1])
+            rounds.add(f"ratio_{mode}_vs_raw24", ls / min(d[f"raw24_{k}"][-1] for k in kinds))
         rounds.add("inline_over_thread", d["lockstep_inline"][-1] / d["lockstep_thread"][-1])
+        rounds.add("inline_over_thread.mean",
+                   d["lockstep_inline.mean"][-1] / d["lockstep_thread.mean"][-1])
         print(f"round {r + 1}/{args.rounds} done ({machine_state()})", flush=True)
     print(f"\n{n} samples per figure per round; the median of each round, then best / median "
           f"of the rounds")
@@ -207,14 +215,23 @@ def main(argv: list[str] | None = None) -> int:
                   ("raw24_thread", "raw 2 out + 4 back, thread"),
                   ("raw24_notifier", "raw 2 out + 4 back, notifier"),
                   ("raw24_inline", "raw 2 out + 4 back, inline"),
+                  ("lockstep_thread", "CAN lockstep case 2, per tick, node thread (default)"),
                   ("lockstep_inline", "CAN lockstep case 2, per tick, inline node"),
-                  ("lockstep_thread", "CAN lockstep case 2, per tick, node thread")], "us")
+                  ("baseline.mean", "baseline, mean instead of median"),
+                  ("lockstep_thread.mean", "lockstep, node thread, mean per tick"),
+                  ("lockstep_inline.mean", "lockstep, inline node, mean per tick")], "us")
+    print("(a mean per tick is a run's wall time per tick: it includes the scheduler's "
+          "preemptions, which a loop that never sleeps (inline) gets more of on a busy machine)")
     print()
-    rounds.table([("ratio_inline", "lockstep (inline) / baseline (aim <= 1.5)"),
-                  ("ratio_thread", "lockstep (node thread) / baseline"),
-                  ("ratio_inline_vs_raw_thread", "lockstep (inline) / raw thread echo"),
-                  ("ratio_inline_vs_raw24_inline", "lockstep (inline) / raw 2+4 inline"),
-                  ("inline_over_thread", "lockstep inline / lockstep node thread")], "x")
+    rounds.table([("ratio_thread", "lockstep (default) / baseline (aim <= 1.5)"),
+                  ("ratio_thread.mean", "  the same with means"),
+                  ("ratio_thread_vs_raw_thread", "lockstep (default) / raw thread echo"),
+                  ("ratio_thread_vs_raw24", "lockstep (default) / fastest raw 2+4"),
+                  ("ratio_inline", "lockstep (inline) / baseline"),
+                  ("ratio_inline.mean", "  the same with means"),
+                  ("ratio_inline_vs_raw24", "lockstep (inline) / fastest raw 2+4"),
+                  ("inline_over_thread", "lockstep inline / node thread, medians"),
+                  ("inline_over_thread.mean", "lockstep inline / node thread, means")], "x")
     print(f"frames per lockstep tick (both directions): {median(frames_per_tick):.2f}")
     wall = None
     if args.wall_ticks:

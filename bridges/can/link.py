@@ -145,9 +145,9 @@ class CanLink(Link):
             sim = self.profile.make_sim(factory)
             if (s.inline_node and s.interface == "virtual" and s.mode == "lockstep"
                     and hasattr(sim, "pump")):
-                # the virtual bus lives in this process and lockstep waits for the answer
-                # anyway: serve the node on the caller's thread (after each send, before
-                # each receive), no thread hand-off per frame; the frames still cross the bus
+                # link.inline_node: the virtual bus lives in this process and lockstep waits
+                # for the answer anyway: serve the node on the caller's thread (after each
+                # send, before each receive); the frames still cross the bus
                 self._node, self._pump = sim, sim.pump
             else:
                 self._node = sim.start_thread()
