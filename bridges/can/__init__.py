@@ -27,7 +27,10 @@ See ``docs/can.md``.
 One module per role: ``settings`` (can.toml), ``protocol`` (the DBC), ``busload``,
 ``faultbus`` (opening the bus, the fault-injecting wrapper), ``framelog``, ``plants``
 (what a node serves), ``node`` (the simulated drive node), ``link`` (the controller end),
-``cli`` (the node as its own process).
+``cli`` (the node as its own process); the drive profiles in ``profiles/`` (``wmr``,
+``cia402``, ``odrive``, see ``docs/drives.md``) with their pure parts (``cia402_objects``,
+``odrive_proto``, ``pose``, ``drives_config``, ``cia402_config``, ``odrive_config``), their
+simulated drives in ``sim/`` and those as a process in ``simcli``.
 """
 
 from __future__ import annotations
