@@ -97,3 +97,45 @@ def test_validate_recognises_the_drive_configs_and_the_odrive_dbcs():
     assert code == 0, err
     assert "left node 1 (direction +1, gear 10), right node 2 (direction -1, gear 10); pose from localisation node 3" in out
     assert "ODrive CAN Simple, firmware 0.5 layout" in out and "firmware 0.6 layout" in out
+
+
+def test_drives_check_on_odrive_0_6_asks_each_axis_for_its_errors(tmp_path):
+    cfg = link_config(tmp_path, "odrive", odrive={"firmware": "0.6"})
+    out = tmp_path / "check.json"
+    code, stdout, err = run_cli("drives", "check", "--link-config", str(cfg), "--plant", "reference",
+                                "--json", str(out))
+    assert code == 0, err
+    rep = json.loads(out.read_text())
+    assert [d["active_errors"] for d in rep["drives"]] == ["0x00000000 (none)"] * 2
+    assert all(d["firmware"] == "0.6" and d["axis_state"] == "CLOSED_LOOP_CONTROL" for d in rep["drives"])
+
+
+def test_simulated_axis_answers_get_iq_and_get_torques_requests_decoded_by_cantools(tmp_path):
+    import uuid
+
+    from wmr_hil.bridges.can import odrive_proto as op
+    from wmr_hil.bridges.can.settings import load_settings
+    from wmr_hil.bridges.can.sim import make_sim
+    from wmr_hil.params import InitialState, RobotParams
+    from wmr_hil.plant import ReferencePlantLink
+    ch = f"iq-{uuid.uuid4().hex[:6]}"
+    s = load_settings(link_config(tmp_path, "odrive", odrive={"firmware": "0.6"}), channel=ch)
+    sim = make_sim(s, lambda: ReferencePlantLink(RobotParams(), InitialState())).start_thread()
+    bus = can.Bus(interface="virtual", channel=ch)
+    db = cantools.database.load_file(str(op.DBC["0.6"]))
+    try:
+        got = {}
+        for cmd in (op.GET_IQ, op.GET_TORQUES):
+            bus.send(can.Message(arbitration_id=op.frame_id(1, cmd), is_extended_id=False,
+                                 is_remote_frame=True, dlc=8))
+            while True:
+                m = bus.recv(2.0)
+                assert m is not None, f"no answer to the RTR of cmd 0x{cmd:03X}"
+                if m.arbitration_id == op.frame_id(1, cmd) and not m.is_remote_frame:
+                    got[cmd] = db.get_message_by_frame_id(cmd).decode(m.data)
+                    break
+        assert got[op.GET_IQ] == {"Iq_Setpoint": 0.0, "Iq_Measured": 0.0}
+        assert got[op.GET_TORQUES] == {"Torque_Target": 0.0, "Torque_Estimate": 0.0}
+    finally:
+        bus.shutdown()
+        sim.stop()

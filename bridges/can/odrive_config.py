@@ -23,6 +23,8 @@ class OdriveConfig:
     #: a motor-side torque clamp on the controller side [N m] (ODrive limits by current)
     torque_limit_nm: float = 10.0
     #: the axes' heartbeat period (axis.config.can.heartbeat_rate_ms; set on the ODrive)
+    #: simulated axes only: motor torque per Iq ampere, for Get_Iq (8.27 / KV of the motor)
+    torque_constant_nm_per_a: float = 0.04
     heartbeat_period_ms: int = 100
     heartbeat_timeout_s: float = 0.5
     state_timeout_s: float = 2.0
@@ -33,12 +35,14 @@ def load_odrive_config(sections: dict[str, Any], base_dir: Path) -> tuple[Odrive
     wheels, pose, sim = load_common(sections, p, max_node_id=63, default_nodes=(0, 1))
     spec = {"firmware": (str, "0.5"), "velocity_limit_turns_s": (float, 100.0),
             "current_limit_a": (float, 60.0), "torque_limit_nm": (float, 10.0),
+            "torque_constant_nm_per_a": (float, 0.04),
             "heartbeat_period_ms": (int, 100), "heartbeat_timeout_s": (float, 0.5),
             "state_timeout_s": (float, 2.0)}
     d = take(sections.get("odrive"), "odrive", spec, p)
     p.need("odrive.firmware", d["firmware"] in FIRMWARES, f"must be one of {', '.join(FIRMWARES)}",
            d["firmware"])
-    for k in ("velocity_limit_turns_s", "current_limit_a", "torque_limit_nm", "heartbeat_timeout_s",
+    for k in ("velocity_limit_turns_s", "current_limit_a", "torque_limit_nm", "torque_constant_nm_per_a",
+              "heartbeat_timeout_s",
               "state_timeout_s"):
         p.need(f"odrive.{k}", d[k] > 0, "must be > 0", d[k])
     p.need("odrive.heartbeat_period_ms", d["heartbeat_period_ms"] >= 1, "must be >= 1 ms",

@@ -143,5 +143,9 @@ def decode_get_error(data: bytes) -> tuple[int, int]:
     return _II.unpack(data)
 
 
+def encode_get_error(active: int, disarm_reason: int) -> bytes:
+    return _II.pack(active, disarm_reason)
+
+
 def clear_errors_payload(firmware: str) -> bytes:
     return b"" if firmware == "0.5" else b"\x00"

@@ -65,6 +65,8 @@ class OdriveProfile(RealDriveProfile):
         self.axis_state: list[int | None] = [None, None]
         self.axis_error = [0, 0]
         self.active_errors = [0, 0]
+        self.disarm_reason = [0, 0]
+        self._got_err = [False, False]
         self.position_turns = [0.0, 0.0]
         self._got_enc = [False, False]
 
@@ -173,7 +175,8 @@ class OdriveProfile(RealDriveProfile):
                     self._on_heartbeat(k, *op.decode_heartbeat(data, self.fw), f.timestamp)
                     return False
                 else:
-                    self.active_errors[k] = op.decode_get_error(data)[0]
+                    self.active_errors[k], self.disarm_reason[k] = op.decode_get_error(data)
+                    self._got_err[k] = True
                     return False
         except ValueError:
             self.link.counts["bad_payload"] += 1
@@ -218,13 +221,28 @@ class OdriveProfile(RealDriveProfile):
                 "on_change": on_change}
 
     def report(self) -> list[dict[str, Any]]:
+        """Each axis: state and error from its heartbeat; firmware 0.6 also Get_Error (RTR)."""
+        if self.fw == "0.6":
+            self._got_err = [False, False]
+            with self.pumping():
+                for k in range(2):
+                    self._send(k, op.GET_ERROR, b"", remote=True)
+                end = time.monotonic() + self.config.state_timeout_s
+                while not all(self._got_err) and time.monotonic() < end:
+                    time.sleep(0.002)
         out = []
         for k, w in enumerate(self.wheels):
             st = self.axis_state[k]
-            out.append({"drive": self._who(k), "wheel": w.name, "node_id": w.node_id,
-                        "firmware": self.fw, "axis_state": op.AXIS_STATES.get(st, st),
-                        "axis_error": f"0x{self.axis_error[k]:08X} ({op.error_names(self.axis_error[k], self.fw)})",
-                        "heartbeat_ms": self.config.heartbeat_period_ms})
+            d = {"drive": self._who(k), "wheel": w.name, "node_id": w.node_id,
+                 "firmware": self.fw, "axis_state": op.AXIS_STATES.get(st, st),
+                 "axis_error": f"0x{self.axis_error[k]:08X} ({op.error_names(self.axis_error[k], self.fw)})",
+                 "heartbeat_ms": self.config.heartbeat_period_ms}
+            if self.fw == "0.6":
+                d["active_errors"] = (f"0x{self.active_errors[k]:08X} "
+                                      f"({op.error_names(self.active_errors[k], self.fw)})"
+                                      if self._got_err[k] else "no answer to Get_Error")
+                d["disarm_reason"] = f"0x{self.disarm_reason[k]:08X}"
+            out.append(d)
         return out
 
     def stats(self) -> dict[str, Any]:

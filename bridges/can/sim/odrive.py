@@ -40,6 +40,7 @@ class SimOdriveAxis:
         self.kind, self.after = parse_misbehaviour(misbehave)
         self.state = op.AXIS_IDLE
         self.error = 0
+        self.disarm = 0  # the error bits of the last disarm (0.6 Get_Error)
         self.control_mode, self.input_mode = 0, 0
         self.torque = 0.0
         self.fresh = False
@@ -55,8 +56,12 @@ class SimOdriveAxis:
         b.handlers[fid(op.ESTOP)] = self._on_estop
         b.remote_handlers[fid(op.GET_ENCODER_ESTIMATES)] = lambda m: self.send_estimates()
         b.remote_handlers[fid(op.HEARTBEAT)] = lambda m: self._send_heartbeat()
+        b.remote_handlers[fid(op.GET_IQ)] = lambda m: b.send(
+            fid(op.GET_IQ), op.encode_pair_f32(self.torque / group.cfg.torque_constant_nm_per_a,
+                                              self.applied() / group.cfg.torque_constant_nm_per_a))
         if self.fw == "0.6":
-            b.remote_handlers[fid(op.GET_ERROR)] = lambda m: b.send(fid(op.GET_ERROR), op._II.pack(self.error, self.error))
+            b.remote_handlers[fid(op.GET_ERROR)] = lambda m: b.send(
+                fid(op.GET_ERROR), op.encode_get_error(self.error, self.disarm))
             b.remote_handlers[fid(op.GET_TORQUES)] = lambda m: b.send(
                 fid(op.GET_TORQUES), op.encode_pair_f32(self.torque, self.applied()))
         b.add_timer(self._heartbeat, group.cfg.heartbeat_period_ms / 1000.0)
@@ -120,6 +125,7 @@ class SimOdriveAxis:
         if self.after and n == self.after:
             if self.kind == "axis_error":
                 self.error |= op.SIM_AXIS_ERROR[self.fw]
+                self.disarm = self.error
                 self.state = op.AXIS_IDLE
                 self._send_heartbeat()
             elif self.kind == "heartbeat_stops":
