@@ -187,3 +187,11 @@ def test_each_worker_thread_has_its_own_pool(smoke):
     assert pools[0] is not pools[1] and process_pool() is process_pool()
     assert process_pool(reuse=False) is not process_pool()
     close_process_pools()
+
+
+def test_report_splits_controllers_by_plant_when_there_are_several(smoke_rows):
+    from wmr_hil.campaign.report import summarise
+
+    rows = smoke_rows[:4] + [dict(r, plant="fmu", run_id=r["run_id"] + "f") for r in smoke_rows[:4]]
+    assert list(summarise(rows)) == ["pid @ reference", "ftc @ reference", "pid @ fmu", "ftc @ fmu"]
+    assert list(summarise(smoke_rows)) == ["pid", "ftc"]

@@ -54,12 +54,23 @@ def succeeded(r: dict[str, Any], metric: str, bound: float | None) -> bool:
     return v is not None and v <= bound
 
 
+def group_of(rows: list[dict[str, Any]]):
+    """Rows -> a label per row: the controller, with the plant and the scenario when the
+    campaign has more than one of them (a table per controller on each plant)."""
+    keys = ["controller"] + [k for k in ("plant", "scenario") if len({r.get(k) for r in rows}) > 1]
+
+    def label(r: dict[str, Any]) -> str:
+        return " @ ".join(str(r.get(k)) for k in keys)
+    return label
+
+
 def summarise(rows: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
     """Per controller: run counts, after-fault RMS, detection delay, false alarms."""
     out: dict[str, dict[str, Any]] = {}
     per_hour = any(_num(r.get("false_alarms_per_hour")) is not None for r in rows)
-    for name in dict.fromkeys(r["controller"] for r in rows):
-        rs = [r for r in rows if r["controller"] == name]
+    label = group_of(rows)
+    for name in dict.fromkeys(label(r) for r in rows):
+        rs = [r for r in rows if label(r) == name]
         ok = [r for r in rs if r.get("status") == "ok"]
         rms = [x for x in (_num(r.get(RMS)) for r in ok) if x is not None]
         faulted = [r for r in ok if _num(r.get("fault_onset_s")) is not None]
@@ -136,14 +147,15 @@ def plot_report(rows: list[dict[str, Any]], manifest: dict[str, Any], out: Path)
     out.mkdir(parents=True, exist_ok=True)
     rep = manifest.get("report") or {}
     numeric = _numeric_swept(rows, manifest.get("swept", []))
-    controllers = list(dict.fromkeys(r["controller"] for r in rows))
+    label = group_of(rows)
+    controllers = list(dict.fromkeys(label(r) for r in rows))
     written = []
     size = rep.get("fault_size") or (numeric[0] if numeric else None)
     if size is not None:
         fig, ax = plt.subplots(figsize=(7, 4.5))
         for c in controllers:
             pts = [(_num(r.get(size)), detection_delay(r)) for r in rows
-                   if r["controller"] == c and r.get("status") == "ok"]
+                   if label(r) == c and r.get("status") == "ok"]
             pts = [(x, d) for x, d in pts if x is not None and d is not None]
             if not pts:
                 continue
@@ -167,7 +179,7 @@ def plot_report(rows: list[dict[str, Any]], manifest: dict[str, Any], out: Path)
         plt.close(fig)
         written.append(p)
     fig, ax = plt.subplots(figsize=(7, 4.5))
-    data = [[x for x in (_num(r.get(RMS)) for r in rows if r["controller"] == c and r.get("status") == "ok")
+    data = [[x for x in (_num(r.get(RMS)) for r in rows if label(r) == c and r.get("status") == "ok")
              if x is not None and x > 0] for c in controllers]
     keep = [(c, d) for c, d in zip(controllers, data) if d]
     if keep:
@@ -194,7 +206,7 @@ def plot_report(rows: list[dict[str, Any]], manifest: dict[str, Any], out: Path)
             n = np.zeros((len(yc), len(xc)))
             k = np.zeros_like(n)
             for r, x, y in zip(rows, xs, ys):
-                if r["controller"] != c or x is None or y is None:
+                if label(r) != c or x is None or y is None:
                     continue
                 n[yi(y), xi(x)] += 1
                 k[yi(y), xi(x)] += succeeded(r, metric, bound)
