@@ -12,6 +12,8 @@ from ..resources import config_path
 
 _ADDRESS = re.compile(r"^(?:(tcp|tls)://)?(\[[0-9A-Fa-f:]+\]|[A-Za-z0-9_.-]+):(\d{1,5})$")
 MAX_WORKERS = 256
+#: runs listed by --dry-run
+DRY_RUN_SHOWN = 10
 
 
 def packaged_campaigns() -> dict[str, Path]:
@@ -51,7 +53,6 @@ def _scheduler(text: str) -> str:
 
 
 def cmd_campaign(args: argparse.Namespace) -> int:
-    args.dry_run_show = 10
     if args.file == "report" and not Path("report").is_file():
         return cmd_report(args)
     if args.dir is not None:
@@ -70,7 +71,7 @@ def cmd_campaign(args: argparse.Namespace) -> int:
         print(f"campaign {campaign.name}: valid; {n} run(s) "
               f"({', '.join(campaign.swept) or 'nothing'} swept; {campaign.duplicates} duplicate(s) "
               f"dropped), rows to {out}")
-        for v in campaign.variants[:args.dry_run_show]:
+        for v in campaign.variants[:DRY_RUN_SHOWN]:
             print(f"  {v['run_id']}  {v['scenario']} {v['controller']} {v['plant']} seed {v['seed']} "
                   + " ".join(f"{k}={val!r}" for k, val in v["overrides"].items() if k != "seed")
                   + " ".join(f" gains.{k}={val!r}" for k, val in v["gains"].items()))

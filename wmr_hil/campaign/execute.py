@@ -262,11 +262,3 @@ def _execute(campaign: Any, store: ResultStore, pending: list[dict[str, Any]], o
             if cluster is not None:
                 cluster.close(timeout=20)
     return outcome
-
-
-def local_sequential(campaign: Any, variants: list[dict[str, Any]] | None = None) -> list[dict[str, Any]]:
-    """The same runs in a plain loop in this process (the benchmark's baseline)."""
-    rows = [run_variant(v) for v in (variants if variants is not None else campaign.variants)]
-    close_process_pools()
-    return rows
-
