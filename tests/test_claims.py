@@ -26,7 +26,7 @@ def compare_docs(tmp_path_factory):
 def test_json_shape(compare_docs):
     for case, doc in compare_docs.items():
         assert doc["scenario"] == case
-        assert set(doc["controllers"]) == {"pid", "ipid", "ftc"}
+        assert set(doc["controllers"]) == {"pid", "ipid", "ftc", "oracle"}
         for m in doc["controllers"].values():
             for key in ("rmse_x_m", "rmse_y_m", "rmse_theta_rad", "rmse_position_m",
                         "max_position_error_m", "rmse_position_after_fault_m"):

@@ -11,6 +11,7 @@ from typing import Any
 
 from .config import MAX_DURATION_S
 from .controllers import CONTROLLER_NAMES
+from .sensors import PRESETS as SENSOR_PRESETS
 from .exceptions import BadInputError, ConfigError, RunStopped, WmrHilError
 from .inputs import number
 from .stopping import StopSignals
@@ -31,14 +32,19 @@ def format_table(doc: dict[str, Any]) -> str:
             "max_position_error_m", "rmse_position_after_fault_m")
     heads = ("rmse x [m]", "rmse y [m]", "rmse θ [rad]", "rmse pos [m]", "max pos [m]",
              "after fault")
+    sens = doc.get("sensors")
+    oracle = doc.get("ratio_to_oracle_of")
     lines = [f"scenario {doc['scenario']} on plant '{doc.get('plant', '?')}'",
-             *plant_lines(doc), "controller".ljust(11) + "".join(h.rjust(13) for h in heads)
-             + "  detected [s]  isolated"]
+             *plant_lines(doc), *([f"  sensors: {sens}"] if sens else []),
+             "controller".ljust(11) + "".join(h.rjust(13) for h in heads)
+             + ("   x oracle" if oracle else "") + "  false/h  detected [s]  isolated"]
     for name, m in doc["controllers"].items():
         iso = m.get("isolation_channel")
         iso_s = f"{iso} at {m['isolation_time_s']:.3f} s" if iso else "-"
+        fa = m.get("false_alarms_per_hour")
         line = (name.ljust(11) + "".join(_fmt(m.get(k), 13) for k in keys)
-                + _fmt(m.get("detection_time_s"), 14) + "  " + iso_s)
+                + (_fmt(m.get("ratio_to_oracle"), 11) if oracle else "")
+                + _fmt(fa, 9) + _fmt(m.get("detection_time_s"), 14) + "  " + iso_s)
         if m.get("completed") is False:
             line += f"  [stopped at tick {m.get('ticks')}: {m.get('stop_reason')}]"
         lines.append(line)
@@ -110,7 +116,10 @@ def _load(args: argparse.Namespace, scenario: str | None = None):
     from .config import load_scenario
     from .resources import resolve_scenario
     path = resolve_scenario(args.scenario if scenario is None else scenario)
-    return load_scenario(path, robot_path=args.robot, controllers_path=args.controllers)
+    sc = load_scenario(path, robot_path=args.robot, controllers_path=args.controllers)
+    if getattr(args, "sensors", None):  # --sensors PRESET replaces the scenario's sensors
+        sc = sc.with_sensors(args.sensors)
+    return sc
 
 
 def cmd_run(args: argparse.Namespace, stop: StopSignals) -> int:
@@ -156,9 +165,14 @@ def cmd_run(args: argparse.Namespace, stop: StopSignals) -> int:
                                    "completed": False, "stop_reason": str(error), "ticks": 0})
         print(f"error: {error} (before the run started)", file=sys.stderr)
         return 1
+    from .sensing_run import DETECTION_KEYS
+    detecting = res.observer.get("detecting")
+    row = dict(res.metrics, **{k: res.observer.get(k) if detecting else None for k in DETECTION_KEYS})
+    row["detection_time_s"] = row["fault_detection_time_s"]
     doc = {"scenario": sc.name, "plant": args.plant, "plant_info": res.plant,
-           "realisation": res.realisation, "controllers": {args.controller: res.metrics},
-           "observer": res.observer if sc.controller(args.controller).observer else None,
+           "realisation": res.realisation, "controllers": {args.controller: row},
+           "sensors": sc.sensors.describe(),
+           "observer": res.observer if detecting else None,
            "completed": res.completed, "stop_reason": res.stop_reason, "t_end_s": res.t_end_s,
            "ticks": res.ticks}
     if res.timing is not None:
@@ -181,24 +195,26 @@ def cmd_compare(args: argparse.Namespace, stop: StopSignals) -> int:
     from .exceptions import LinkInitializationError
     from .recording import recording_name
     from .runner import compare
+    from .sensing_run import default_controllers
     with stop.interruptible():
-        names = check_controllers_list(args.controllers_list)
+        names = check_controllers_list(args.controllers_list) if args.controllers_list else None
         check_common(args)
         scenarios = []
         for path in args.scenario:  # every file checked before the first run
             sc = _load(args, path)
-            for n in names:
+            for n in names or default_controllers(sc):
                 sc.controller(n)
             scenarios.append(sc)
         check_unique_scenarios([sc.name for sc in scenarios])
     docs, bad, refused = [], 0, 0
     stopped = None
     for sc in scenarios:
+        sc_names = names or default_controllers(sc)
         record = args.record
         if args.plot and record is None:
             record = Path(args.plot) / "recordings"
         try:
-            doc = compare(sc, names, args.plant, _plant_options(args), record, stop=stop)
+            doc = compare(sc, sc_names, args.plant, _plant_options(args), record, stop=stop)
         except RunStopped as exc:  # a signal while setting up, nothing ran
             stopped = exc.reason
             break
@@ -220,14 +236,14 @@ def cmd_compare(args: argparse.Namespace, stop: StopSignals) -> int:
             break
         ran = doc["controllers"]
         halted = [n for n, m in ran.items() if not m["completed"]]
-        if bool(halted) != bool(doc["expect_stop"]) or (doc["expect_stop"] and len(halted) != len(names)):
+        if bool(halted) != bool(doc["expect_stop"]) or (doc["expect_stop"] and len(halted) != len(sc_names)):
             bad += 1
             print(f"error: scenario {sc.name}: runs stopped: {', '.join(halted) or 'none'} "
                   f"(the scenario {'expects' if doc['expect_stop'] else 'does not expect'} a stop)",
                   file=sys.stderr)
         if args.plot:
             from .plot import plot_recordings
-            paths = [Path(record) / (recording_name(sc.name, n, args.plant) + ".csv") for n in names]
+            paths = [Path(record) / (recording_name(sc.name, n, args.plant) + ".csv") for n in sc_names]
             for p in plot_recordings(paths, args.plot, prefix=sc.name):
                 print(f"wrote {p}")
     if args.json:
@@ -311,6 +327,8 @@ def _add_scenario_args(p: argparse.ArgumentParser, many: bool = False) -> None:
     p.add_argument("--can-log", metavar="FILE", help="--plant can: record every frame of the bus, "
                    "both ways (.blf, .asc or .log; compare writes FILE_<scenario>_<controller>.ext)")
     p.add_argument("--robot", help="robot file (default: robot.toml next to the scenarios)")
+    p.add_argument("--sensors", choices=tuple(SENSOR_PRESETS),
+                   help="replace the scenario's sensors by a preset (docs/sensing.md)")
     p.add_argument("--controllers", help="controllers file (default: controllers.toml)")
     p.add_argument("--json", metavar="FILE", help="write the results as JSON")
     p.add_argument("--record", metavar="DIR", help="record the time series (CSV + meta JSON)")
@@ -353,8 +371,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("compare", help="run pid, ipid and ftc on scenarios and tabulate")
     _add_scenario_args(p, many=True)
-    p.add_argument("--controllers-list", default=",".join(CONTROLLER_NAMES),
-                   help="comma-separated controller names (default: pid,ipid,ftc)")
+    p.add_argument("--controllers-list", default=None,
+                   help="comma-separated controller names (default: pid,ipid,ftc,oracle; with "
+                        "real sensing also ftc_obs,ftc_ekf)")
     p.add_argument("--plot", metavar="DIR", help="draw the paper's figure set into DIR")
     p.set_defaults(func=cmd_compare)
 

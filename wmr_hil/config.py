@@ -11,7 +11,8 @@ import math
 from pathlib import Path
 from typing import Annotated, Any, Literal, Union
 
-from pydantic import AfterValidator, BaseModel, ConfigDict, Discriminator, Field, Tag, ValidationError
+from pydantic import (AfterValidator, BaseModel, ConfigDict, Discriminator, Field, Tag,
+                      ValidationError, model_validator)
 
 from .controllers import ControllerSpec
 from .exceptions import ConfigError
@@ -19,6 +20,8 @@ from .inputs import read_toml
 from .params import InitialState, RobotParams
 from .faults import FaultSpec, check_spec
 from .resources import configs_dir
+from .sensing_config import (EstimatorModel, SensorsModel, check_against_rate, estimator_spec,
+                             sensor_spec)
 from .trajectories import Trajectory, make_trajectory
 
 
@@ -80,6 +83,23 @@ class ControllerModel(BaseModel):
     kp_omega: NonNeg
     ki_omega: NonNeg
     kd_omega: NonNeg
+    #: where Delta_v_hat, Delta_omega_hat come from (wmr_hil/fused.py); default: the
+    #: observer if ``observer``, else none. "truth" is the oracle's (the runner's handle)
+    fault_estimate: Literal["none", "observer", "estimator", "truth"] | None = None
+    #: compensate only once the detector has declared a fault (detect, then compensate)
+    gated: bool = False
+    #: the compensation's rate in the inner loop's y_d' (filtered, time constant)
+    rate_feedforward: bool = False
+    rate_filter_s: NonNeg = 0.0
+
+    @model_validator(mode="after")
+    def _fault_source(self):
+        if self.observer and self.fault_estimate not in (None, "observer"):
+            raise ValueError(f"observer = true and fault_estimate = '{self.fault_estimate}' "
+                             "contradict each other: pick one")
+        if self.fault_estimate == "observer" and not self.observer:
+            raise ValueError("fault_estimate = 'observer' needs observer = true")
+        return self
 
     def spec(self, name: str, model: RobotParams) -> ControllerSpec:
         gains = {k: getattr(self, k) for k in
@@ -88,7 +108,9 @@ class ControllerModel(BaseModel):
             name=name, model_free=self.inner == "ipid", observer=self.observer,
             k1=self.k1, k2=self.k2, lookahead_m=self.lookahead_m, gains=gains,
             k_fo=self.k_fo, estimator_window_s=self.estimator_window_s,
-            v_max_mps=self.v_max_mps, omega_max_radps=self.omega_max_radps, model=model)
+            v_max_mps=self.v_max_mps, omega_max_radps=self.omega_max_radps, model=model,
+            fault_estimate=self.fault_estimate or "", gated=self.gated,
+            rate_feedforward=self.rate_feedforward, rate_filter_s=self.rate_filter_s)
 
 
 class ControllersFile(BaseModel):
@@ -193,6 +215,8 @@ class FaultEntry(BaseModel):
     burst_length: Annotated[int, Field(ge=1)] = 1
     delay_s: NonNeg = 0.0
     seed: int | None = None
+    #: incipient fault: the magnitude rises linearly from 0 over this long [s]
+    ramp_in_s: NonNeg = 0.0
 
     def spec(self, where: str, default_seed: int) -> FaultSpec:
         d = self.model_dump()
@@ -233,6 +257,10 @@ class ScenarioModel(BaseModel):
     faults: list[FaultEntry] = []
     #: isolation: which wheel/channel is at fault, from the controller's estimates
     isolation: IsolationModel | None = None
+    #: what the robot measures (wmr_hil/sensors.py); none: ideal
+    sensors: SensorsModel | None = None
+    #: the controller-side state estimator and its detector (wmr_hil/estimator.py)
+    estimator: EstimatorModel | None = None  # type: ignore[valid-type]
 
 
 def _fmt_loc(loc: tuple[Any, ...]) -> str:
@@ -340,8 +368,25 @@ class Scenario:
         self.fault_list = [e.spec(f"faults[{i}]", base + n + i) for i, e in enumerate(model.faults)]
         #: everything the fault layer applies (model error first)
         self.faults = self.model_error + self.fault_list
-        self.fault_onset_s = min((f.start_s for f in self.fault_list), default=None)
+        #: the first real fault (noise is sensing, not a fault: it never sets the onset)
+        self.fault_onset_s = min((f.start_s for f in self.fault_list if f.kind != "noise"),
+                                 default=None)
         self.isolation = model.isolation if model.isolation is not None else IsolationModel()
+        #: the sensor model (ideal: none) and the estimator every fused controller runs;
+        #: sensors are seeded like the faults (seed * 1000 + 500 unless set)
+        self.sensors, _ = sensor_spec(model.sensors, base + 500)
+        self.estimator = estimator_spec(model.estimator)
+
+    def with_sensors(self, preset_name: str) -> "Scenario":
+        """This scenario with its sensors replaced by a preset (``--sensors``), same seed."""
+        import copy
+        from .sensors import preset
+        sc = copy.copy(self)
+        sc.sensors = preset(preset_name).with_seed(self.sensors.seed)
+        probs = check_against_rate(sc.sensors, sc.estimator, self.model.control_rate_hz)
+        if probs:
+            raise ConfigError(probs, source=self.path.name)
+        return sc
 
     def controller(self, name: str) -> ControllerSpec:
         try:
@@ -429,6 +474,12 @@ def scenario_problems(raw: dict[str, Any]) -> tuple[ScenarioModel | None, list[s
                 problems.append(f"{group}[{i}].channel: model error acts on plant channels "
                                 f"only, got '{spec.channel}' (a {spec.category} channel: "
                                 "declare it under [[faults]])")
+    if model is not None:
+        sens, probs = sensor_spec(model.sensors, model.seed * 1000 + 500)
+        problems += probs
+        if not probs:
+            problems += check_against_rate(sens, estimator_spec(model.estimator),
+                                           model.control_rate_hz)
     if model is not None and not problems:
         try:
             model.trajectory.build().sample(0.0)

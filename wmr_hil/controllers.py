@@ -42,6 +42,24 @@ class ControllerSpec:
     omega_max_radps: float = float("inf")
     #: the robot model the controller believes (nominal A of eq. 17)
     model: RobotParams = field(default_factory=RobotParams)
+    #: where Delta_v_hat, Delta_omega_hat come from: "" (the observer if ``observer``,
+    #: else none), "observer", "estimator" (the state estimator's fault states) or
+    #: "truth" (the oracle); see wmr_hil/fused.py
+    fault_estimate: str = ""
+    #: compensate only once the detector declared a fault (fused controllers)
+    gated: bool = False
+    #: feed the compensation's rate into the inner loop's y_d' (fused controllers)
+    rate_feedforward: bool = False
+    rate_filter_s: float = 0.0
+
+    @property
+    def source(self) -> str:
+        return self.fault_estimate or ("observer" if self.observer else "none")
+
+    @property
+    def needs_estimator(self) -> bool:
+        """Runs on the state estimator even with ideal sensing."""
+        return self.source in ("estimator", "truth")
 
 
 class Controller:

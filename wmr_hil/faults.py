@@ -69,6 +69,8 @@ class FaultSpec:
     delay_s: float = 0.0
     seed: int = 0
     where: str = "faults"  # where it was declared (for messages)
+    #: incipient fault: the magnitude rises linearly over this long from start_s
+    ramp_in_s: float = 0.0
 
     @property
     def category(self) -> str:
@@ -85,7 +87,7 @@ class FaultSpec:
     def magnitude(self) -> ScheduledChannel:
         return ScheduledChannel(self.channel, self.profile, self.start_s, self.end_s, self.value,
                                 self.slope_per_s, self.offset, self.amplitude, self.omega_radps,
-                                self.phase_rad)
+                                self.phase_rad, self.ramp_in_s)
 
 
 def check_spec(f: FaultSpec) -> list[str]:
@@ -176,8 +178,12 @@ class FaultLayer(Link):
     time_mode = "lockstep"
 
     def __init__(self, inner: Link, faults: Iterable[FaultSpec], dt_s: float,
-                 robot: RobotParams | None = None, scenario: str | None = None):
+                 robot: RobotParams | None = None, scenario: str | None = None,
+                 sensors: Any = None):
         self.inner = inner
+        #: the sensor model (:mod:`wmr_hil.sensors`) between the plant's true state and
+        #: what the faults act on; None: the true state (ideal sensing)
+        self.sensors = sensors
         self.robot = robot if robot is not None else RobotParams()
         self.name = inner.name
         self.time_mode = inner.time_mode
@@ -223,7 +229,7 @@ class FaultLayer(Link):
         self._bus_out = [_Active(f, dt_s) for f in bus if f.kind != "reorder"]
         self._bus = [_Active(f, dt_s, stream=1) for f in bus]
         self._can = [f for f in self.specs if f.category == "bus" and f.kind in CAN_BUS_KINDS]
-        self._passthrough = not (self._act or self._sens or self._bus)
+        self._passthrough = not (self._act or self._sens or self._bus) and sensors is None
         self.applied_torques = (0.0, 0.0)
         self._delivered = (0.0, 0.0)
         self.true_measurement: Measurement | None = None
@@ -293,6 +299,8 @@ class FaultLayer(Link):
     def start(self) -> Measurement:
         m = self.inner.start()
         self.true_measurement = m
+        if self.sensors is not None:
+            m = self.sensors.start(m)
         self._out = m
         return m
 
@@ -360,6 +368,8 @@ class FaultLayer(Link):
         t = self.t
         m = self.inner.exchange(cmd[0], cmd[1], dt_s)
         self.true_measurement = m
+        if self.sensors is not None:
+            m = self.sensors.sense(m)
         t1 = t + dt_s
         # bus faults on the measurement sample
         prev = self._out
@@ -439,7 +449,7 @@ class FaultLayer(Link):
             wl, wr = vals[6], vals[7]
             vals[4] = r * (wl + wr) * 0.5
             vals[5] = r * (wl - wr) / (2.0 * R)
-        return Measurement(*vals)
+        return type(m)(*vals)  # a Measurement, or a sensor model's Sensed
 
     def _geometry(self) -> tuple[float, float]:
         return self.robot.wheel_radius_m, self.robot.half_track_m

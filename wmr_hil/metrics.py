@@ -40,6 +40,10 @@ class MetricsAccumulator:
         self.s_ev = self.s_ew = self.s_tv = self.s_tw = 0.0
         self.detect_t: float | None = None
         self.false_alarm_t: float | None = None
+        #: threshold alarms (rising edges) before the onset, after the evaluation start
+        self.false_alarms = 0
+        self._alarm = False
+        self._last_t = 0.0
         self.ticks = 0
 
     def add(self, t: float, ex: float, ey: float, eth: float,
@@ -55,9 +59,14 @@ class MetricsAccumulator:
             if ep2 > self.max_ep2:
                 self.max_ep2 = ep2
         if t < self._onset:
-            if self.false_alarm_t is None and t >= self.t0 and (
-                    abs(dv_hat) > self.thr_v or abs(dw_hat) > self.thr_w):
-                self.false_alarm_t = t
+            self._last_t = t
+            if t >= self.t0:
+                alarm = abs(dv_hat) > self.thr_v or abs(dw_hat) > self.thr_w
+                if alarm and not self._alarm:
+                    self.false_alarms += 1
+                    if self.false_alarm_t is None:
+                        self.false_alarm_t = t
+                self._alarm = alarm
             return
         self.n_after += 1
         self.sp_after += ep2
@@ -71,6 +80,10 @@ class MetricsAccumulator:
             self.s_ew += e * e
             self.s_tv += dv_true * dv_true
             self.s_tw += dw_true * dw_true
+
+    def _fa_rate(self) -> float | None:
+        span = self._last_t - self.t0 if self.ticks else 0.0
+        return self.false_alarms / (span / 3600.0) if span > 0 else None
 
     def controller_metrics(self) -> dict[str, float | None]:
         n = self.n
@@ -90,6 +103,9 @@ class MetricsAccumulator:
             "fault_detection_time_s": self.detect_t,
             "detection_delay_s": (self.detect_t - self.onset) if self.detect_t is not None else None,
             "false_alarm_time_s": self.false_alarm_t,
+            "false_alarms": self.false_alarms,
+            "false_alarms_per_hour": self._fa_rate(),
+            "missed_detections": (1 if self.detect_t is None else 0) if self.onset is not None else 0,
             "rmse_dv_estimate_mps": _rms(self.s_ev, self.n_obs),
             "rmse_domega_estimate_radps": _rms(self.s_ew, self.n_obs),
             "rms_dv_true_mps": _rms(self.s_tv, self.n_obs),

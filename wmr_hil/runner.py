@@ -9,7 +9,7 @@ from typing import Any, Callable
 
 from . import __version__
 from .config import Scenario
-from .controllers import CONTROLLER_NAMES, Controller
+
 from .exceptions import WmrHilError
 from .faults import FaultLayer
 from .link import Link, make_link
@@ -17,6 +17,8 @@ from .clock import WallClock
 from .loop import RunResult, run_loop
 from .metrics import MetricsAccumulator
 from .recording import Recorder, recording_name
+from .sensing_run import (DETECTION_KEYS, build_controller, check_controller, default_controllers,
+                          detection_result, estimator_meta, oracle_ratios, sensor_model)
 from .stopping import StopSignals
 
 
@@ -58,8 +60,10 @@ def run_scenario(sc: Scenario, controller: str = "ftc", plant: str = "reference"
         res = getattr(exc, "result", None)
         if res is not None:
             res.plant, res.realisation = plant_info, realisation
+            detection_result(sc, ctrl, res)
         raise
     res.plant, res.realisation = plant_info, realisation
+    detection_result(sc, ctrl, res)
     return res
 
 
@@ -74,7 +78,7 @@ def _set_up(sc: Scenario, controller: str, plant: str, plant_options: dict[str, 
         loop_options.setdefault("handle_signals", True)
         if clock is None:
             clock = WallClock()
-    ctrl = Controller(spec, sc.trajectory, sc.dt_s)
+    check_controller(sc, spec)
     iso = None
     if spec.observer or spec.model_free:
         from .isolation import Isolator
@@ -85,10 +89,12 @@ def _set_up(sc: Scenario, controller: str, plant: str, plant_options: dict[str, 
     link = link_factory(plant, robot=sc.robot, initial=sc.initial, dt_s=sc.dt_s,
                         rk4_step_s=sc.rk4_step_s, **opts)
     try:  # the scenario realised on this plant (native, emulated, or refused: exit 2)
-        layer = FaultLayer(link, sc.faults, sc.dt_s, spec.model, scenario=sc.name)
+        layer = FaultLayer(link, sc.faults, sc.dt_s, spec.model, scenario=sc.name,
+                           sensors=sensor_model(sc, spec))
     except BaseException as exc:
         _release(link, None, exc)
         raise
+    ctrl = build_controller(sc, spec, layer)
     recorder = None
     meta: dict[str, Any] = {}
     if record_dir is not None:
@@ -101,6 +107,8 @@ def _set_up(sc: Scenario, controller: str, plant: str, plant_options: dict[str, 
                            "lookahead_m": spec.lookahead_m, "gains": spec.gains,
                            "k_fo": spec.k_fo, "estimator_window_s": spec.estimator_window_s,
                            "v_max_mps": spec.v_max_mps, "omega_max_radps": spec.omega_max_radps},
+            "sensors": sc.sensors.as_dict(),
+            "estimator": estimator_meta(sc, ctrl),
             "plant": {**layer.describe(), "link": plant, "options": {k: str(v) for k, v in opts.items()}},
             "realisation": layer.realisation.as_dict(),
             "dt_s": sc.dt_s, "duration_s": duration,
@@ -126,7 +134,7 @@ def _release(link: Any, recorder: Recorder | None, exc: BaseException) -> None:
             recorder.close({"completed": False, "ticks": 0, "stop_reason": f"refused: {exc}"})
 
 
-def compare(sc: Scenario, controllers: tuple[str, ...] = CONTROLLER_NAMES,
+def compare(sc: Scenario, controllers: tuple[str, ...] | None = None,
             plant: str = "reference", plant_options: dict[str, Any] | None = None,
             record_dir: str | Path | None = None, stop: StopSignals | None = None) -> dict[str, Any]:
     """Run several controllers on one scenario -> the ``compare`` JSON document.
@@ -135,6 +143,8 @@ def compare(sc: Scenario, controllers: tuple[str, ...] = CONTROLLER_NAMES,
     its reason; the metrics are those up to the stop. A stop signal (``stop``) ends the
     run under way safely and runs no more: ``out["stopped"]`` holds the reason and the
     controllers not run are left out."""
+    if controllers is None:  # the paper's three, the oracle (and the sensing variants)
+        controllers = default_controllers(sc)
     out: dict[str, Any] = {"scenario": sc.name, "plant": plant, "plant_info": None,
                            "realisation": None, "controllers": {}, "observer": None,
                            "expect_stop": sc.model.evaluation.expect_stop}
@@ -159,13 +169,18 @@ def compare(sc: Scenario, controllers: tuple[str, ...] = CONTROLLER_NAMES,
         out["controllers"][name] = dict(res.metrics, completed=res.completed, ticks=res.ticks,
                                         stop_reason=res.stop_reason, **res.extra)
         obs = dict(res.observer, controller=name)
-        out["controllers"][name]["detection_time_s"] = obs.get("fault_detection_time_s") \
-            if sc.controller(name).observer else None
-        out["controllers"][name]["isolation_channel"] = obs.get("isolation_channel")
-        out["controllers"][name]["isolation_time_s"] = obs.get("isolation_time_s")
-        if sc.controller(name).observer and (out["observer"] is None or name == "ftc"):
+        c = out["controllers"][name]
+        for k in DETECTION_KEYS:  # None for a controller that does not detect
+            c[k] = obs.get(k) if obs.get("detecting") else None
+        c["detection_time_s"] = c["fault_detection_time_s"]
+        c["on_estimator"] = obs.get("on_estimator")
+        c["isolation_channel"] = obs.get("isolation_channel")
+        c["isolation_time_s"] = obs.get("isolation_time_s")
+        if obs.get("detecting") and (out["observer"] is None or name == "ftc"):
             out["observer"] = obs
     if out["observer"] is None:
         out["observer"] = {"fault_onset_s": sc.fault_onset_s, "fault_detection_time_s": None,
                            "rmse_dv_estimate_mps": None, "rmse_domega_estimate_radps": None}
+    out["sensors"] = sc.sensors.describe()
+    oracle_ratios(out, sc.fault_onset_s is not None)
     return out

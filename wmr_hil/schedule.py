@@ -7,6 +7,8 @@ Delta_v = 0.25 v sin(t) uses sin(t), not sin(t - onset)):
 - ``step``    : ``value``
 - ``ramp``    : from 0 at ``start_s`` rising at ``slope_per_s``, optionally capped at ``value``
 - ``sinusoid``: ``offset + amplitude sin(omega_radps t + phase_rad)``
+- any of them with ``ramp_in_s > 0``: an incipient fault, the value scaled by
+  ``min(1, (t - start_s) / ramp_in_s)`` (e.g. a velocity loss rising over 2 s)
 - ``v_proportional_sinusoid``: the paper's Delta_v = 0.25 v sin(t): on a loss-fraction
   channel (``v_loss_frac``, ``omega_loss_frac``) the fraction is the sinusoid, so the
   loss itself is proportional to the velocity (eq. 11); evaluated as ``sinusoid``
@@ -30,8 +32,15 @@ class ScheduledChannel:
     amplitude: float = 0.0
     omega_radps: float = 0.0
     phase_rad: float = 0.0
+    #: incipient fault: the profile's value times min(1, (t - start_s) / ramp_in_s)
+    ramp_in_s: float = 0.0
 
     def value_at(self, t: float) -> float:
+        if self.ramp_in_s > 0.0 and self.start_s <= t < self.end_s:
+            return self._value(t) * min(1.0, (t - self.start_s) / self.ramp_in_s)
+        return self._value(t)
+
+    def _value(self, t: float) -> float:
         if not (self.start_s <= t < self.end_s):
             return 0.0
         p = self.profile
@@ -50,6 +59,8 @@ class ScheduledChannel:
         """The same as :meth:`value_at`, as a closure with the profile resolved (hot path)."""
         a, b = self.start_s, self.end_s
         sin = math.sin
+        if self.ramp_in_s > 0.0:
+            return self.value_at
         if self.profile == "step":
             v = self.value
             return lambda t: v if a <= t < b else 0.0

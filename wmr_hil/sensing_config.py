@@ -1,0 +1,178 @@
+"""The ``[sensors]`` and ``[estimator]`` tables of a scenario -> SensorSpec, EstimatorSpec.
+
+```toml
+[sensors]
+preset = "lidar"          # ideal | mocap | lidar | odometry_only (wmr_hil.sensors.PRESETS)
+seed = 7                  # optional; default: scenario seed * 1000 + 500
+
+[sensors.pose]            # optional: overrides fields of the preset's pose source
+latency_s = 0.05          # rate_hz, latency_s, sigma_xy_m, sigma_theta_rad,
+                          # outlier_probability, outlier_sigma_m, outlier_sigma_theta_rad
+# enabled = false         # no pose source at all (odometry only)
+
+[sensors.encoders]        # counts_per_rev (0: ideal), noise_counts
+[sensors.gyro]            # rate_hz, sigma_radps, bias_radps; enabled = false: no gyro
+
+[estimator]               # any field of wmr_hil.estimator.EstimatorSpec, e.g.
+false_alarms_per_hour = 0.01
+```
+
+Without ``preset`` the sensors start from nothing (no pose, ideal encoders, no gyro) and
+the tables say what there is. ``preset = "ideal"`` takes no sub-tables: it is today's
+perfect sensing (the true state every tick), bit for bit.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import fields, replace
+from typing import Annotated, Any
+
+from dataclasses import MISSING
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from .estimator import EstimatorSpec
+from .sensors import PRESETS, EncoderSpec, GyroSpec, PoseSourceSpec, SensorSpec
+
+Pos = Annotated[float, Field(gt=0)]
+NonNeg = Annotated[float, Field(ge=0)]
+Prob = Annotated[float, Field(ge=0, le=1)]
+
+
+def _strict() -> ConfigDict:
+    """The same as :data:`wmr_hil.config.STRICT` (which imports this module)."""
+    return ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True, strict=True)
+
+
+class PoseModel(BaseModel):
+    model_config = _strict()
+    enabled: bool = True
+    rate_hz: Pos | None = None
+    latency_s: NonNeg | None = None
+    sigma_xy_m: NonNeg | None = None
+    sigma_theta_rad: NonNeg | None = None
+    outlier_probability: Prob | None = None
+    outlier_sigma_m: NonNeg | None = None
+    outlier_sigma_theta_rad: NonNeg | None = None
+
+
+class EncodersModel(BaseModel):
+    model_config = _strict()
+    counts_per_rev: Annotated[int, Field(ge=0, le=2 ** 40)] | None = None
+    noise_counts: NonNeg | None = None
+
+
+class GyroModel(BaseModel):
+    model_config = _strict()
+    enabled: bool = True
+    rate_hz: Pos | None = None
+    sigma_radps: NonNeg | None = None
+    bias_radps: float | None = None
+
+
+class SensorsModel(BaseModel):
+    model_config = _strict()
+    preset: str | None = None
+    seed: int | None = None
+    pose: PoseModel | None = None
+    encoders: EncodersModel | None = None
+    gyro: GyroModel | None = None
+
+
+def _est_fields() -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for f in fields(EstimatorSpec):
+        if f.type in ("bool", bool):
+            out[f.name] = (bool | None, None)
+        elif f.type in ("int", int):
+            out[f.name] = (Annotated[int, Field(ge=0)] | None, None)
+        else:
+            out[f.name] = (NonNeg | None, None)
+    return out
+
+
+def _estimator_model():
+    from pydantic import create_model
+    return create_model("EstimatorModel", __config__=_strict(), **_est_fields())
+
+
+EstimatorModel = _estimator_model()
+
+
+def _over(base: Any, model: BaseModel | None, cls: type, where: str, problems: list[str]) -> Any:
+    """``base`` (a dataclass or None) with the fields the table sets."""
+    if model is None:
+        return base
+    given = {k: v for k, v in model.model_dump().items() if v is not None and k != "enabled"}
+    if base is None:
+        need = [f.name for f in fields(cls)
+                if f.default is MISSING and f.default_factory is MISSING and f.name not in given]
+        if need:
+            problems.append(f"{where}: needs {', '.join(need)} (no preset gives one), missing")
+            return None
+        return cls(**given)
+    return replace(base, **given)
+
+
+def sensor_spec(model: SensorsModel | None, default_seed: int) -> tuple[SensorSpec, list[str]]:
+    """The scenario's sensors (``ideal`` without a table) and the problems found."""
+    problems: list[str] = []
+    if model is None:
+        return PRESETS["ideal"].with_seed(default_seed), problems
+    if model.preset is not None and model.preset not in PRESETS:
+        problems.append(f"sensors.preset: unknown '{model.preset}'; expected one of "
+                        f"{', '.join(PRESETS)}")
+        return PRESETS["ideal"], problems
+    seed = default_seed if model.seed is None else model.seed
+    base = PRESETS[model.preset] if model.preset else SensorSpec("custom", ideal=False)
+    if base.ideal:
+        extra = [k for k in ("pose", "encoders", "gyro") if getattr(model, k) is not None]
+        if extra:
+            problems.append(f"sensors.{extra[0]}: preset 'ideal' is the true state every tick "
+                            "and takes no sensor tables; use another preset or none")
+        return base.with_seed(seed), problems
+    pose = base.pose
+    if model.pose is not None and not model.pose.enabled:
+        pose = None
+    else:
+        pose = _over(pose, model.pose, PoseSourceSpec, "sensors.pose", problems)
+    enc = _over(base.encoders, model.encoders, EncoderSpec, "sensors.encoders", problems)
+    gyro = base.gyro
+    if model.gyro is not None and not model.gyro.enabled:
+        gyro = None
+    else:
+        gyro = _over(gyro, model.gyro, GyroSpec, "sensors.gyro", problems)
+    name = base.name if not any(getattr(model, k) for k in ("pose", "encoders", "gyro")) \
+        else f"{base.name}+custom" if model.preset else "custom"
+    spec = SensorSpec(name, pose, enc if enc is not None else EncoderSpec(), gyro, seed,
+                      ideal=False)
+    return spec, problems
+
+
+def estimator_spec(model: BaseModel | None) -> EstimatorSpec:
+    if model is None:
+        return EstimatorSpec()
+    given = {k: v for k, v in model.model_dump().items() if v is not None}
+    return replace(EstimatorSpec(), **given)
+
+
+def check_against_rate(spec: SensorSpec, est: EstimatorSpec, control_rate_hz: float) -> list[str]:
+    """Cross checks with the control rate: latency within the replay history, and
+    sensors no faster than the loop that reads them."""
+    probs = []
+    if spec.ideal:
+        return probs
+    if spec.pose is not None:
+        if spec.pose.latency_s >= est.history_s:
+            probs.append(f"sensors.pose.latency_s: must be < estimator.history_s "
+                         f"({est.history_s} s, the replay history), got {spec.pose.latency_s}")
+        if spec.pose.rate_hz > control_rate_hz:
+            probs.append(f"sensors.pose.rate_hz: must be <= control_rate_hz ({control_rate_hz}), "
+                         f"got {spec.pose.rate_hz}")
+    if spec.gyro is not None and spec.gyro.rate_hz > control_rate_hz:
+        probs.append(f"sensors.gyro.rate_hz: must be <= control_rate_hz ({control_rate_hz}), "
+                     f"got {spec.gyro.rate_hz}")
+    if not math.isfinite(est.false_alarms_per_hour) or est.false_alarms_per_hour <= 0:
+        probs.append(f"estimator.false_alarms_per_hour: must be > 0, got {est.false_alarms_per_hour}")
+    return probs
