@@ -39,13 +39,32 @@ OUTCOMES: dict[str, tuple[str, str]] = {
     "pose_dropouts": (RUNS, RUNS),
     "wheel_half_torque": (RUNS, RUNS),
     "wheel_stuck": (RUNS, RUNS),
+    # real sensing (issue 11): the sensors are on the controller's side, so what decides
+    # is the plant side: the velocity losses are refused as in case 2 ...
+    "case2_lidar": (REFUSED, REFUSED),
+    "case2_mocap": (REFUSED, REFUSED),
+    "case2_ramp_lidar": (REFUSED, REFUSED),
+    "v_loss_ramp_lidar": (REFUSED, REFUSED),
+    "case1_lidar": (RUNS, RUNS),
+    "fault_free_1h_lidar": (RUNS, RUNS),    # (its first LONG_S seconds here)
+    # ... and a robot with friction and motor lag needs a plant that sets them
+    "case1_realistic": (REFUSED, REFUSED),
+    "circle_half_torque_realistic": (REFUSED, REFUSED),
 }
+#: a scenario longer than this runs its first LONG_S seconds here (the 1 h run: CI budget)
+LONG_S = 40.0
 #: what a refusal's message must name (the fault, and where the fix goes)
 WHY = {
     "bus_off": ("faults[0]: bus fault(s) bus_off exist only on a CAN bus", "--plant can"),
     "case2": ("faults[0]: v_loss_frac", "faults[1]: omega_loss_frac",
               "cannot be emulated at the interface", "under [plant_channels] in"),
+    "v_loss_ramp_lidar": ("faults[0]: v_loss_frac", "cannot be emulated at the interface"),
+    "case1_realistic": ("robot: wheel_viscous_friction_nms = 0.01", "not realised by plant 'fmu'",
+                        "map them under [parameters]"),
 }
+for _n in ("case2_lidar", "case2_mocap", "case2_ramp_lidar"):
+    WHY[_n] = WHY["case2"]
+WHY["circle_half_torque_realistic"] = WHY["case1_realistic"]
 
 #: tolerances against our own FMU. Metrics (RMS and max errors) agree to REL: the plants
 #: differ only in rounding (units, wheel order, integration order; Zephyr also its own RK4
@@ -57,6 +76,10 @@ DETECT_S = 0.005
 #: difference flips a saturation branch and the runs part (pid under a 5 ms delay sits on
 #: its torque limit, +-20 N m, on 13 % of the ticks)
 LOOSE = {("bus_delay_5ms", "pid"): 1e-2}
+#: real sensing: a rounding-level difference in a wheel's angle flips an encoder count now
+#: and then (16-bit counts: 0.1 rad/s for one tick), and the runs part by ~1e-4
+LOOSE.update({(n, c): 1e-3 for n in ("case1_lidar", "fault_free_1h_lidar")
+              for c in ("pid", "ipid", "ftc")})
 METRICS = ("rmse_x_m", "rmse_y_m", "rmse_theta_rad", "rmse_position_m", "max_position_error_m",
            "rmse_position_after_fault_m")
 CONTROLLERS = ("pid", "ipid", "ftc")
@@ -84,8 +107,10 @@ def runs(mappings):
         if (name, plant) not in cache:
             opts = None if plant == "own" else {"plant_config": mappings[plant]}
             try:
-                cache[name, plant] = compare(load_scenario(packaged_scenarios()[name]), CONTROLLERS,
-                                             "fmu", opts)
+                sc = load_scenario(packaged_scenarios()[name])
+                if sc.duration_s > LONG_S:
+                    sc.duration_s = LONG_S
+                cache[name, plant] = compare(sc, CONTROLLERS, "fmu", opts)
             except BadInputError as exc:
                 cache[name, plant] = exc
         return cache[name, plant]
@@ -96,7 +121,8 @@ def test_the_outcome_table_covers_every_shipped_scenario():
     assert set(OUTCOMES) == set(packaged_scenarios()), \
         "a scenario was added or removed: give it its row in OUTCOMES (issue 10)"
     counts = {p: sum(o[i] == RUNS for o in OUTCOMES.values()) for i, p in enumerate(PLANTS)}
-    assert counts == {"acme": 8, "zephyr": 8}  # of 10; both refuse case2 and bus_off
+    # of 18; both refuse bus_off, the velocity losses and the robot with friction
+    assert counts == {"acme": 10, "zephyr": 10}
 
 
 def _check_equal(name, plant, doc, ref):

@@ -197,7 +197,8 @@ def cmd_compare(args: argparse.Namespace, stop: StopSignals) -> int:
     from .runner import compare
     from .sensing_run import default_controllers
     with stop.interruptible():
-        names = check_controllers_list(args.controllers_list) if args.controllers_list else None
+        names = (check_controllers_list(args.controllers_list)
+                 if args.controllers_list is not None else None)
         check_common(args)
         scenarios = []
         for path in args.scenario:  # every file checked before the first run

@@ -17,7 +17,8 @@ from .clock import WallClock
 from .loop import RunResult, run_loop
 from .metrics import MetricsAccumulator
 from .recording import Recorder, recording_name
-from .sensing_run import (DETECTION_KEYS, build_controller, check_controller, default_controllers,
+from .sensing_run import (DETECTION_KEYS, build_controller, check_controller, check_plant,
+                          default_controllers,
                           detection_result, estimator_meta, oracle_ratios, sensor_model)
 from .stopping import StopSignals
 
@@ -89,6 +90,7 @@ def _set_up(sc: Scenario, controller: str, plant: str, plant_options: dict[str, 
     link = link_factory(plant, robot=sc.robot, initial=sc.initial, dt_s=sc.dt_s,
                         rk4_step_s=sc.rk4_step_s, **opts)
     try:  # the scenario realised on this plant (native, emulated, or refused: exit 2)
+        check_plant(sc, link, plant)
         layer = FaultLayer(link, sc.faults, sc.dt_s, spec.model, scenario=sc.name,
                            sensors=sensor_model(sc, spec))
     except BaseException as exc:

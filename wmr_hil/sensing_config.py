@@ -25,19 +25,62 @@ perfect sensing (the true state every tick), bit for bit.
 from __future__ import annotations
 
 import math
-from dataclasses import fields, replace
+from dataclasses import dataclass, fields, replace
 from typing import Annotated, Any
 
 from dataclasses import MISSING
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from .estimator import EstimatorSpec
 from .sensors import PRESETS, EncoderSpec, GyroSpec, PoseSourceSpec, SensorSpec
 
 Pos = Annotated[float, Field(gt=0)]
 NonNeg = Annotated[float, Field(ge=0)]
 Prob = Annotated[float, Field(ge=0, le=1)]
+
+
+@dataclass(frozen=True)
+class EstimatorSpec:
+    """Settings of the estimator ([estimator] in a scenario). Noise densities per second."""
+
+    #: estimate Delta_v, Delta_omega as augmented states (else they stay 0)
+    fault_states: bool = True
+    q_xy_m2ps: float = 1e-10
+    q_theta_rad2ps: float = 1e-10
+    #: fault states, nominal mode (no fault declared): they may drift, slowly
+    q_dv_m2ps3: float = 0.0
+    q_dw_rad2ps3: float = 0.0
+    #: white noise on the rate of dv [(m/s^2)^2/s] (0: dv is a plain random walk)
+    q_dv_rate_m2ps5: float = 0.0
+    #: fault states once a fault is declared (the detector's alarm): agile
+    q_dv_fault_m2ps3: float = 0.05
+    q_dw_fault_rad2ps3: float = 0.005
+    q_dv_rate_fault_m2ps5: float = 1.0
+    #: on declaring a fault the fault states' sigmas are raised to at least these
+    dv_sigma_fault_mps: float = 0.2
+    dw_sigma_fault_radps: float = 0.05
+    dv_rate_sigma_fault_mps2: float = 0.5
+    #: back to nominal once the fault states' Wald statistic (2 dof) has stayed below
+    #: ``release_chi2`` for ``release_s``
+    release_chi2: float = 2.0
+    release_s: float = 2.0
+    q_bias_rad2ps3: float = 1e-8
+    #: prior sigma of the gyro bias
+    bias_sigma0_radps: float = 0.01
+    #: prior sigma of the fault states
+    dv_sigma0_mps: float = 0.01
+    dw_sigma0_radps: float = 0.005
+    #: pose sigmas assumed when the pose is the ideal true state (every tick)
+    ideal_sigma_xy_m: float = 3e-5
+    ideal_sigma_theta_rad: float = 3e-5
+    #: a pose whose innovation's chi^2 (3 dof) exceeds this is set aside as an outlier,
+    #: unless ``gate_max_rejects`` in a row were: then it is fused (a real jump)
+    gate_chi2: float = 40.0
+    gate_max_rejects: int = 3
+    #: how much history is kept for replay [s] (must exceed the pose latency)
+    history_s: float = 0.25
+    #: detection: target false-alarm rate of the statistical test [per hour]
+    false_alarms_per_hour: float = 0.01
 
 
 def _strict() -> ConfigDict:

@@ -8,7 +8,7 @@ from typing import Any
 
 from .controllers import Controller, ControllerSpec
 from .detection import detection_report, fault_windows, tail_report
-from .exceptions import ConfigError
+from .exceptions import ConfigError, LinkConfigError
 from .fused import FusedController, make_fused
 from .oracle import TruthHandle
 from .sensors import SensorModel
@@ -37,6 +37,33 @@ def check_controller(sc: Any, spec: ControllerSpec) -> None:
         raise ConfigError(f"controller '{spec.name}': fault_estimate = \"estimator\" needs the "
                           "estimator's fault states, but the scenario sets [estimator] "
                           "fault_states = false", source=sc.path.name)
+
+
+#: robot parameters that are the plant's physics: a plant must realise them itself
+PLANT_PHYSICS = ("wheel_viscous_friction_nms", "wheel_coulomb_friction_nm",
+                 "coulomb_smoothing_radps", "motor_time_constant_s")
+
+
+def check_plant(sc: Any, link: Any, plant: str) -> None:
+    """Refuse (exit 2) a robot with friction or motor lag on an FMU whose mapping does not
+    set them: that plant would silently run without (another robot than the file says)."""
+    params = getattr(getattr(link, "mapping", None), "parameters", None)
+    if params is None:  # the reference plant and the bus nodes take the robot whole
+        return
+    rb = sc.robot
+    if rb.frictionless:
+        return
+    refs = {getattr(v, "ref", None) for v in params.values()}
+    missing = [f for f in PLANT_PHYSICS if f"robot.{f}" not in refs
+               and (f != "coulomb_smoothing_radps" or rb.wheel_coulomb_friction_nm != 0.0)
+               and getattr(rb, f) != 0.0]
+    if missing:
+        src = getattr(link.mapping, "source", "the plant mapping")
+        raise LinkConfigError(
+            f"robot: {', '.join(f'{f} = {getattr(rb, f)!r}' for f in missing)} "
+            f"({sc.robot_path}) not realised by plant '{plant}': {src} maps no FMU parameter "
+            f"from {', '.join('robot.' + f for f in missing)}; map them under [parameters], "
+            "or use a robot file without friction and motor lag (configs/robot.toml)")
 
 
 def sensor_model(sc: Any, spec: ControllerSpec) -> SensorModel | None:

@@ -255,7 +255,9 @@ class SensorModel:
         g = self.spec.gyro
         if g is not None and not first and t + eps >= self._next_gyro:
             period = self._gyro_period
-            rate = (m.theta_rad - self._gyro_th0) / (t - self._gyro_t0)
+            # the heading increment, wrapped: a plant may report its heading wrapped
+            dth = (m.theta_rad - self._gyro_th0 + math.pi) % _TWO_PI - math.pi
+            rate = dth / (t - self._gyro_t0)
             self._gyro_th0 = m.theta_rad
             self._gyro_t0 = t
             rng = self._rng_gyro
