@@ -93,7 +93,8 @@ def detection_delays(sc: Scenario, controller: str, sizes: list[float],
 def variants(sc: Scenario, seeds: int) -> list[tuple[str, float, float]]:
     """After-fault RMS of each controller, mean over seeds, and its ratio to the better
     of pid and ipid (the same estimated pose for all)."""
-    names = [n for n in ("pid", "ipid", "ftc", "ftc_obs", "ftc_ekf", "oracle") if n in sc.controllers]
+    names = [n for n in ("pid", "ipid", "ftc", "ftc_obs", "ftc_ekf", "oracle") if n in sc.controllers
+             and (sc.estimator.fault_states or sc.controllers[n].source != "estimator")]
     sums = {n: [] for n in names}
     for k in range(seeds):
         s = __import__("copy").copy(sc)
@@ -119,6 +120,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--scenario", default="case2")
     p.add_argument("--sensors", default="lidar")
     p.add_argument("--seeds", type=int, default=5)
+    p.add_argument("--no-fault-states", action="store_true",
+                   help="the estimator without its fault states (the observer then works on a "
+                        "pose-only EKF)")
     args = ap.parse_args(argv)
     sc = load_scenario(resolve_scenario(args.scenario))
     if args.study == "oracle-gap":
@@ -131,7 +135,10 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     sc = sc.with_sensors(args.sensors)
     if args.study == "variants":
-        print(f"{sc.name} with sensors {args.sensors}, mean of {args.seeds} seeds\n")
+        if args.no_fault_states:
+            sc.estimator = replace(sc.estimator, fault_states=False)
+        print(f"{sc.name} with sensors {args.sensors}, estimator fault states "
+              f"{'on' if sc.estimator.fault_states else 'off'}, mean of {args.seeds} seeds\n")
         print("| controller | after fault [m] | x better of pid, ipid |\n|---|---|---|")
         for n, v, r in variants(sc, args.seeds):
             print(f"| {n} | {v:.4f} | {r:.3f} |")
