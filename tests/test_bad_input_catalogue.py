@@ -124,6 +124,9 @@ for cid, old, new, frag in (
          "nowhere.toml")):
     edit(f"scenario.{cid}", "scenarios/case2.toml", old, new, f"scenarios/x_{cid}.toml",
          ["run", "{F}", "--plant", "reference"], frag)
+edit("scenario.name-unusable-in-a-file-name", "scenarios/case2.toml", 'name = "case2"', 'name = "..."',
+     "scenarios/x_name_dots.toml", ["run", "{F}", "--plant", "reference", "--record", "{T}/out"],
+     "scenario name", "'...'")
 CAN = [  # (field, old line, bad values)
     ("bus.bitrate", "bitrate = 1000000", ["true", '"1000000"', "1.5", "0", "5000000"]),
     ("nodes.drive", "drive = 1 ", ["0", "200", "true"]),
@@ -146,6 +149,11 @@ for rate in ("10000", "125000", "500000"):
     edit(f"bus.bitrate-cannot-carry-the-schedule-{rate}", "can/can.toml", "bitrate = 1000000",
          f"bitrate = {rate}", f"can/slow_{rate}.toml",
          RUN[:2] + ["--plant", "can", "--link-config", "{F}"], "does not fit the bus", "bitrate")
+for cid, old, new in (("reference", 'plant = "fmu"', 'plant = "reference"'),
+                      ("external", 'node = "thread"', 'node = "external"')):
+    edit(f"bus.plant-config-with-{cid}-node", "can/can.toml", old, new, f"can/pc_{cid}.toml",
+         RUN[:2] + ["--plant", "can", "--link-config", "{F}", "--plant-config", "wmr_plant_fmi3"],
+         "plant_config", "would do nothing")
 edit("bus.process-node-on-virtual", "can/can.toml", 'node = "thread"', 'node = "process"',
      "can/process_virtual.toml", RUN[:2] + ["--plant", "can", "--link-config", "{F}"], "link.node")
 for cid, dbc, frag in (("foreign", "foreign.dbc", "lacks message"), ("binary", "binary.dbc", "bus.dbc"),

@@ -130,6 +130,9 @@ def cmd_run(args: argparse.Namespace, stop: StopSignals) -> int:
         sc.controller(args.controller)
         check_common(args)
         check_run(args, sc.dt_s)
+        if args.record:  # the names the recording will carry, checked now
+            from .recording import recording_name
+            recording_name(sc.name, args.controller, args.plant)
     clock = None
     if args.realtime:
         from .clock import WallClock
@@ -207,6 +210,10 @@ def cmd_compare(args: argparse.Namespace, stop: StopSignals) -> int:
                 sc.controller(n)
             scenarios.append(sc)
         check_unique_scenarios([sc.name for sc in scenarios])
+        if args.record or args.plot:  # the names recordings and figures will carry
+            for sc in scenarios:
+                for n in names:
+                    recording_name(sc.name, n, args.plant)
     docs, bad, refused = [], 0, 0
     stopped = None
     for sc in scenarios:

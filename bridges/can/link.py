@@ -81,6 +81,13 @@ class CanLink(Link):
             raise LinkConfigError(f"dt_s: must be 1 ns .. 4.29 s (NodeCommand.dt_ns), got {dt_s!r}")
         self.robot = robot if robot is not None else RobotParams()
         self.initial = initial if initial is not None else InitialState()
+        if plant_config is not None and (s.node == "external" or s.plant != "fmu"):
+            raise LinkConfigError(  # a plant file that nothing here would read
+                f"plant_config: {plant_config!s}: the drive node "
+                + ("is external (not started by this link)" if s.node == "external" else
+                   f"serves the '{s.plant}' plant (link.plant)")
+                + ", so the plant file would do nothing; it is for link.plant = 'fmu' with a "
+                "node this link starts")
         self.plant_config = plant_config
         self.link_config = link_config
         self.log_file = log_file

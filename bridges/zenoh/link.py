@@ -66,6 +66,11 @@ class ZenohLink(Link):
             problems.append(f"node: must be 'process', 'thread' or 'external', got {node!r}")
         if plant not in ("fmu", "reference"):
             problems.append(f"plant: must be 'fmu' or 'reference', got {plant!r}")
+        elif plant_config is not None and (node == "external" or plant != "fmu"):
+            problems.append(f"plant_config: {plant_config!s}: the plant node "
+                            + ("is external (not started by this link)" if node == "external"
+                               else f"serves the '{plant}' plant")
+                            + ", so the plant file would do nothing")
         for fname, val in (("dt_s", dt_s), ("connect_timeout_s", connect_timeout_s),
                            ("exchange_timeout_s", exchange_timeout_s)):
             if not (isinstance(val, (int, float)) and val > 0 and math.isfinite(val)):

@@ -49,7 +49,7 @@ def session_config(path: str | Path | None = None, *, listen: list[str] | None =
     if require_loopback is None:
         require_loopback = path is None or p.resolve() == DEFAULT_SESSION_CONFIG.resolve()
     if not p.is_file():
-        raise LinkInitializationError(f"zenoh.session_config: no such file '{p}'")
+        raise LinkConfigError(f"zenoh.session_config: no such file '{p}'")
     try:
         cfg = zenoh.Config.from_file(str(p))
         if listen is not None:
@@ -61,8 +61,8 @@ def session_config(path: str | Path | None = None, *, listen: list[str] | None =
         if connect_timeout_s is not None:
             cfg.insert_json5("connect/timeout_ms", str(max(1, int(connect_timeout_s * 1000))))
             cfg.insert_json5("connect/exit_on_failure", "true")
-    except zenoh.ZError as exc:
-        raise LinkInitializationError(f"zenoh.session_config '{p}': {exc}") from exc
+    except zenoh.ZError as exc:  # the file, or an endpoint given to it, is bad input
+        raise LinkConfigError(f"zenoh.session_config '{p}': {exc}") from exc
     unicast = json.loads(cfg.get_json("transport/unicast"))
     if unicast.get("lowlatency") and (unicast.get("qos") or {}).get("enabled"):
         raise LinkConfigError(
@@ -73,7 +73,7 @@ def session_config(path: str | Path | None = None, *, listen: list[str] | None =
         eps = list(_endpoints(cfg, "listen")) + list(_endpoints(cfg, "connect"))
         bad = [e for e in eps if not _is_loopback(e)]
         if bad:
-            raise LinkInitializationError(
+            raise LinkConfigError(
                 f"zenoh.session_config '{p}': endpoints {bad} are not loopback; the default "
                 f"session is tcp/127.0.0.1 only (use an explicit deployment config for others)")
     return cfg
