@@ -212,8 +212,11 @@ for cid, argv, frag in (
         ("fmu-build-out-is-a-file", ["fmu", "build", "--out", "{T}/robot.toml"], "--out"),
         ("fmu-build-out-parent-missing", ["fmu", "build", "--out", "{T}/nowhere/fmus"], "--out"),
         ("plot-out-is-a-file", ["plot", "{T}/files/rec_ok.csv", "--out", "{T}/robot.toml"], "--out"),
-        ("plot-out-parent-missing", ["plot", "{T}/files/rec_ok.csv", "--out", "{T}/nowhere/figs"], "--out")):
-    case(f"out.{cid}", argv, frag)
+        ("plot-out-parent-missing", ["plot", "{T}/files/rec_ok.csv", "--out", "{T}/nowhere/figs"], "--out"),
+        ("fmu-build-out-not-writable", ["fmu", "build", "--out", "/proc"], ("--out", "not writable")),
+        ("record-not-writable", RUN + ["--record", "/proc/runs"], ("--record", "not writable")),
+        ("json-not-writable", RUN + ["--json", "/proc/out.json"], ("--json", "not writable"))):
+    case(f"out.{cid}", argv, *frag) if isinstance(frag, tuple) else case(f"out.{cid}", argv, frag)
 
 # -- 5. flags that do nothing for the plant or mode; files that do not exist -------------------
 for cid, argv, frag in (
@@ -233,6 +236,13 @@ for cid, argv, frag in (
          "--telemetry-config"),
         ("robot-id-not-a-key", RUN + ["--telemetry", "--robot-id", "a/b"], "robot_id"),
         ("link-config-missing", RUN[:2] + ["--plant", "can", "--link-config", "{T}/nope.toml"], "nope.toml"),
+        ("zenoh-link-config-not-a-session-file", RUN[:2] + ["--plant", "zenoh", "--link-config",
+                                                           "{T}/can/can.toml"], "zenoh.session_config"),
+        ("zenoh-link-config-bad-json5", RUN[:2] + ["--plant", "zenoh", "--link-config",
+                                                  "{T}/files/bad.json5"], "bad.json5"),
+        ("telemetry-listen-garbage", RUN + ["--telemetry", "--telemetry-listen", "garbage"], "garbage"),
+        ("telemetry-listen-not-loopback", RUN + ["--telemetry", "--telemetry-listen", "tcp/10.1.2.3:7447"],
+         "not loopback"),
         ("plant-config-missing", RUN[:2] + ["--plant", "fmu", "--plant-config", "{T}/nope.toml"], "nope.toml"),
         ("robot-missing", RUN + ["--robot", "{T}/nope.toml"], "nope.toml"),
         ("controllers-missing", RUN + ["--controllers", "{T}/nope.toml"], "nope.toml"),
@@ -296,6 +306,7 @@ def tree(tmp_path_factory):
             _write_kind(t / "files" / f"{target}_{kind}.toml", kind,
                         good=(t / "robot.toml").read_text())
     _write_kind(t / "files" / "rec_ok.csv", "ok")
+    (t / "files" / "bad.json5").write_text("{ mode: peer, listen: [[[ }")
     _broken_fmus(t / "fmus_bad")
     return t
 

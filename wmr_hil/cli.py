@@ -447,6 +447,9 @@ def main(argv: list[str] | None = None) -> int:
     except WmrHilError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1
+    except OSError as exc:  # the machine failed us (disk full, a device gone): no traceback
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130

@@ -19,6 +19,7 @@ import argparse
 import math
 import os
 import re
+import tempfile
 import tomllib
 from pathlib import Path
 from typing import Any, Callable
@@ -102,6 +103,12 @@ def _writable_dir(d: Path, what: str, role: str) -> None:
         raise BadInputError(f"{what}: '{d}' is a file, expected a {role}")
     if not os.access(d, os.W_OK | os.X_OK):
         raise BadInputError(f"{what}: {role} '{d}' is not writable")
+    try:  # what the kernel says, not the mode bits (root, read-only mounts, /proc)
+        fd, probe = tempfile.mkstemp(prefix=".wmr-hil-probe-", dir=d)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise BadInputError(f"{what}: {role} '{d}' is not writable ({exc.strerror or exc})") from None
 
 
 def check_output_file(path: str | os.PathLike[str], what: str) -> Path:

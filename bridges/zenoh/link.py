@@ -128,6 +128,7 @@ class ZenohLink(Link):
     def _connect(self, plant_config: Any, endpoint: str | None, rk4_step_s: float) -> None:
         deadline = time.monotonic() + self.connect_timeout_s
         path = self._session_config_path
+        session_config(path, listen=[], connect=[])  # a bad file is bad input: before any node
         if self.node_kind == "external":
             connect = [endpoint] if endpoint else None
             listen = [loopback_endpoint(free_port())] if path is None else None
