@@ -99,7 +99,8 @@ def load_settings(path: str | Path | None = None, **overrides: Any) -> CanSettin
     values: dict[str, Any] = {}
     raw = read_toml(src, "CAN settings")  # a file, readable, UTF-8 TOML: else ConfigError
     from .profiles import PROFILES, profile_class  # (they import this module)
-    prof = overrides.get("profile") or (raw.get("link") or {}).get("profile", "wmr")
+    link_table = raw.get("link") if isinstance(raw.get("link"), dict) else {}  # else reported below
+    prof = overrides.get("profile") or link_table.get("profile", "wmr")
     pcls = profile_class(prof) if isinstance(prof, str) and prof in PROFILES else None
     psections: dict[str, Any] = {}
     for section, table in raw.items():
@@ -116,7 +117,7 @@ def load_settings(path: str | Path | None = None, **overrides: Any) -> CanSettin
                 problems.append(f"{section}.{key}: unknown key; known keys are: {known}")
             else:
                 values[name] = val
-    if "dbc" in values and not Path(values["dbc"]).is_absolute():
+    if isinstance(values.get("dbc"), str) and values["dbc"] and not Path(values["dbc"]).is_absolute():
         values["dbc"] = str((src.parent / values["dbc"]).resolve())
     for k, v in overrides.items():
         if v is not None:
