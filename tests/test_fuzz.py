@@ -332,3 +332,107 @@ def test_can_frame_handlers_never_raise(can_ends, frames):
         assert link._on_frame(msg) in (True, False)
         node._handle(msg)
     link._error = None  # a twin flagged by chance: the next example starts clean
+
+
+# -- the drive profiles of issue 15 (CiA 402, ODrive): configs, decoders, both ends -----------
+
+PROFILE_CONFIGS = [n for n in ("cia402", "odrive") if (CONFIGS / "can" / f"{n}.toml").exists()]
+
+
+@pytest.mark.skipif(not PROFILE_CONFIGS, reason="no drive profiles yet")
+@pytest.mark.parametrize("profile", PROFILE_CONFIGS)
+def test_drive_profile_configs_raise_only_config_error(profile, tmp_path_factory):
+    """A link config of each drive profile, mutated (its own sections included), read
+    beside copies of the DBC and EDS files it names: only ConfigError."""
+    pytest.importorskip("can")
+    import shutil
+
+    from wmr_hil.bridges.can import load_settings
+    d = tmp_path_factory.mktemp(f"fuzz-{profile}")
+    shutil.copytree(CONFIGS / "can", d / "can")
+
+    @given(mutate(_base(f"can/{profile}.toml")))
+    def check(doc):
+        p = d / "can" / "fuzzed.toml"
+        p.write_text(to_toml(doc))
+        _only_config_error(lambda: load_settings(p))
+
+    check()
+
+
+def _decoders():
+    out = []
+    try:
+        from wmr_hil.bridges.can import odrive_proto as op
+        out += [("odrive heartbeat 0.5", lambda b: op.decode_heartbeat(b, "0.5")),
+                ("odrive heartbeat 0.6", lambda b: op.decode_heartbeat(b, "0.6")),
+                ("odrive encoder estimates", op.decode_encoder_estimates),
+                ("odrive torque", op.decode_torque),
+                ("odrive u32", lambda b: op.decode_u32(b, "x")),
+                ("odrive controller mode", op.decode_controller_mode),
+                ("odrive get error", op.decode_get_error)]
+        from wmr_hil.bridges.can import cia402_objects as co
+        from wmr_hil.bridges.can.profiles.cia402 import decode_tpdo1
+        out += [("cia402 emcy", co.decode_emcy), ("cia402 tpdo1", decode_tpdo1)]
+    except ImportError:
+        pass
+    return out
+
+
+DECODERS = _decoders()
+
+
+@pytest.mark.skipif(not DECODERS, reason="no drive profiles yet")
+@given(st.sampled_from(DECODERS) if DECODERS else st.nothing(), st.binary(max_size=9))
+def test_drive_frame_decoders_raise_only_value_error(dec, data):
+    """The documented error of every payload decoder of the drive profiles is ValueError."""
+    _, fn = dec
+    try:
+        fn(data)
+    except ValueError:
+        pass
+
+
+@pytest.fixture(scope="module", params=PROFILE_CONFIGS or ["none"])
+def drive_ends(request):
+    """A link of the profile with its simulated drives on a virtual bus (reference plant)."""
+    if request.param == "none":
+        pytest.skip("no drive profiles yet")
+    can = pytest.importorskip("can")
+    if request.param == "cia402":
+        pytest.importorskip("canopen")
+    from wmr_hil.bridges.can import CanLink
+    from wmr_hil.params import InitialState, RobotParams
+    import warnings
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # the bus-load warning of the profile
+        link = CanLink(RobotParams(), InitialState(), 1e-3, node="thread", plant="reference",
+                       link_config=CONFIGS / "can" / f"{request.param}.toml",
+                       channel=f"wmr-fuzz-{uuid.uuid4().hex[:8]}")
+    link.start()
+    yield can, link
+    link.shutdown()
+
+
+FRAME_IDS = st.integers(0, 0x7FF)
+
+
+@given(st.lists(st.tuples(FRAME_IDS, st.binary(max_size=8), st.booleans()), max_size=30))
+def test_drive_profile_frame_handlers_never_raise(drive_ends, frames):
+    """Random frames (ids across the whole 11-bit range, so every drive's own ids too) into
+    the controller end's frame handler, and into the simulated drives' handlers (whose
+    documented error, counted by the bench, is ValueError)."""
+    can, link = drive_ends
+    bench = link._node.bench  # the simulated drives' dispatcher (SimBench)
+    assert bench.handlers
+    for fid, data, remote in frames:
+        msg = can.Message(arbitration_id=fid, data=data, is_extended_id=False,
+                          is_remote_frame=remote)
+        assert link._on_frame(msg) in (True, False)
+        h = (bench.remote_handlers if remote else bench.handlers).get(fid)
+        if h is not None:
+            try:
+                h(msg)
+            except ValueError:
+                pass
+    link._error = None  # a fault flagged by chance: the next example starts clean

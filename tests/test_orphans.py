@@ -88,24 +88,29 @@ def test_zenoh_node_never_outlives_its_controller(tmp_path, order):
 PARENT = textwrap.dedent("""
     import subprocess, sys, time
     from wmr_hil.procs import spawn
-    node = spawn([sys.executable, "-m", "wmr_hil.bridges.can", "node", "--interface", "virtual",
-                  "--channel", "orphan-test", "--plant", "reference"], "node",
-                 stderr=subprocess.PIPE)
+    node = spawn([sys.executable, "-m", "wmr_hil.bridges.can", sys.argv[2], "--interface",
+                  "virtual", "--channel", "orphan-test", "--plant", "reference"], "node",
+                 stderr=subprocess.PIPE, text=True)
     if sys.argv[1] == "ready":
-        node.stderr.readline()  # "can drive node 1 serving ..."
+        while "serving" not in node.stderr.readline():  # "... serving 'reference' on ..."
+            pass
     print(node.pid, flush=True)
     time.sleep(120)
 """)
 
 
 @pytest.mark.can
+@pytest.mark.parametrize("sim", ["node", "cia402", "odrive"])
 @pytest.mark.parametrize("order", ["SIGKILL-parent", "SIGTERM-parent", "SIGINT-parent",
                                    "SIGKILL-parent-during-start-up"])
-def test_can_node_process_dies_with_its_parent(order):
-    """The parent is killed without any clean-up of its own (SIGTERM and SIGINT of a plain
-    script end it at once): only the node's own die_with_parent can end the node."""
+def test_can_node_process_dies_with_its_parent(order, sim):
+    """Every CAN bridge process (the wmr drive node, the simulated CiA 402 and ODrive
+    drives). The parent is killed without any clean-up of its own (SIGTERM and SIGINT of a
+    plain script end it at once): only the node's own die_with_parent can end the node."""
+    if sim == "cia402":
+        pytest.importorskip("canopen")
     phase = "start" if order.endswith("start-up") else "ready"
-    parent = subprocess.Popen([sys.executable, "-c", PARENT, phase], stdout=subprocess.PIPE,
+    parent = subprocess.Popen([sys.executable, "-c", PARENT, phase, sim], stdout=subprocess.PIPE,
                               text=True)
     node = int(parent.stdout.readline())
     assert alive(node)
@@ -146,14 +151,20 @@ def test_die_with_parent_closes_the_race(when):
 
 @pytest.mark.socketcan
 @pytest.mark.skipif(not SOCKETCAN, reason="no SocketCAN vcan0 here; run inside ../shared/tools/vcan-uml/run")
-@pytest.mark.parametrize("order", ["SIGKILL-controller", "SIGTERM-controller", "SIGKILL-node"])
-def test_can_link_node_process_on_vcan0(tmp_path, order):
-    cfg = tmp_path / "can.toml"
+@pytest.mark.parametrize("profile, order", [
+    ("can", "SIGKILL-controller"), ("can", "SIGTERM-controller"), ("can", "SIGKILL-node"),
+    ("cia402", "SIGKILL-controller"), ("odrive", "SIGKILL-controller")])
+def test_can_link_node_process_on_vcan0(tmp_path, order, profile):
+    """The CAN link's own node process, for every profile (wmr node, simulated CiA 402 and
+    ODrive drives), on a real bus."""
+    import shutil
+
     from wmr_hil.resources import config_path
-    text = config_path("can", "can.toml").read_text()
+    shutil.copytree(config_path("can"), tmp_path / "can")  # the DBC and EDS beside it
+    cfg = tmp_path / "can" / f"{profile}.toml"
+    text = cfg.read_text()
     text = text.replace('interface = "virtual"', 'interface = "socketcan"')
     text = text.replace('node = "thread"', 'node = "process"').replace('plant = "fmu"', 'plant = "reference"')
-    text = text.replace('dbc = "wmr.dbc"', f'dbc = "{config_path("can", "wmr.dbc")}"')
     cfg.write_text(text)
     p = subprocess.Popen([sys.executable, "-m", "wmr_hil.cli", "run", "case2", "--plant", "can",
                           "--link-config", str(cfg), "--record", str(tmp_path)],
