@@ -12,7 +12,7 @@ from typing import Any
 from .config import MAX_DURATION_S
 from .controllers import CONTROLLER_NAMES
 from .sensors import PRESETS as SENSOR_PRESETS
-from .exceptions import BadInputError, ConfigError, RunStopped, WmrHilError
+from .exceptions import BadInputError, RunStopped, WmrHilError
 from .inputs import number
 from .stopping import StopSignals
 
