@@ -151,6 +151,7 @@ def cmd_run(args: argparse.Namespace, stop: StopSignals) -> int:
             print(f"telemetry: zenoh key '{telemetry.key}' every {args.telemetry_every} ticks; "
                   f"connect to {telemetry.endpoint}", file=sys.stderr)
         res = run_scenario(sc, args.controller, args.plant, _plant_options(args), args.record,
+                           record_format=args.format or "csv",
                            duration_s=args.duration, realtime=args.realtime, clock=clock,
                            watchdog_timeout_s=args.watchdog_ms / 1e3, telemetry=telemetry,
                            stop=stop)
@@ -222,7 +223,8 @@ def cmd_compare(args: argparse.Namespace, stop: StopSignals) -> int:
         if args.plot and record is None:
             record = Path(args.plot) / "recordings"
         try:
-            doc = compare(sc, sc_names, args.plant, _plant_options(args), record, stop=stop)
+            doc = compare(sc, sc_names, args.plant, _plant_options(args), record, stop=stop,
+                          record_format=args.format or "csv")
         except RunStopped as exc:  # a signal while setting up, nothing ran
             stopped = exc.reason
             break
@@ -340,6 +342,9 @@ def _add_scenario_args(p: argparse.ArgumentParser, many: bool = False) -> None:
     p.add_argument("--controllers", help="controllers file (default: controllers.toml)")
     p.add_argument("--json", metavar="FILE", help="write the results as JSON")
     p.add_argument("--record", metavar="DIR", help="record the time series (CSV + meta JSON)")
+    p.add_argument("--format", choices=("csv", "mcap", "both"),
+                   help="with --record: CSV (the default), MCAP (JSON channels, for Foxglove and "
+                        "PlotJuggler) or both")
 
 
 def build_parser() -> argparse.ArgumentParser:

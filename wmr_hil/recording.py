@@ -12,6 +12,9 @@ three ways: in rows of the control period (at 1 kHz, every 10 rows), in the rows
 time stamps (the wall clock's on a wall-clock run), and in wall time per row measured at
 each flush (a lockstep run slower than real time flushes more often). The check on each
 row is a counter and a float comparison.
+
+Formats (``formats``): ``csv`` (the default), ``mcap`` (:mod:`wmr_hil.mcap_record`, a
+writer the rows fan out to, flushed with the CSV), or both.
 """
 
 from __future__ import annotations
@@ -26,6 +29,8 @@ from .inputs import path_inside, safe_name
 
 #: at most this much of a run's rows is lost to a SIGKILL [s] (simulated and wall time)
 MAX_LOSS_S = 0.010
+#: recording formats (``--format``); ``both`` is csv and mcap
+FORMATS = {"csv": ("csv",), "mcap": ("mcap",), "both": ("csv", "mcap")}
 
 COLUMNS: tuple[str, ...] = (
     "t_s",
@@ -72,7 +77,7 @@ class Recorder:
 
     def __init__(self, directory: str | Path, name: str, meta: dict[str, Any],
                  flush_every: int | None = None, *, dt_s: float | None = None,
-                 max_loss_s: float = MAX_LOSS_S):
+                 max_loss_s: float = MAX_LOSS_S, formats: tuple[str, ...] = ("csv",)):
         self.dir = Path(directory)
         self.dir.mkdir(parents=True, exist_ok=True)
         self.name = safe_name(name, "recording name")
@@ -82,10 +87,30 @@ class Recorder:
         self.meta["columns"] = list(COLUMNS)
         self.meta["status"] = "running"
         self.meta["durability"] = {"max_loss_s": max_loss_s}
+        self.formats = tuple(formats)
+        bad = [f for f in self.formats if f not in ("csv", "mcap")] or ([] if self.formats else ["none"])
+        if bad:
+            from .exceptions import ConfigError
+            raise ConfigError(f"--format: must be one of {', '.join(FORMATS)}, got {bad[0]!r}")
+        self.mcap_path = path_inside(self.dir, f"{self.name}.mcap", "recording") \
+            if "mcap" in self.formats else None
+        self.meta["files"] = [p.name for p in (self.csv_path, self.mcap_path) if p is not None
+                              and (p.suffix[1:] in self.formats)]
         self._write_meta()
-        self._f = open(self.csv_path, "w", encoding="utf-8", newline="")
-        self._f.write(",".join(COLUMNS) + "\n")
-        self._f.flush()
+        self._sinks: list[Any] = []
+        self._f = None
+        if "csv" in self.formats:
+            self._f = open(self.csv_path, "w", encoding="utf-8", newline="")
+            self._f.write(",".join(COLUMNS) + "\n")
+            self._f.flush()
+        if self.mcap_path is not None:
+            from .mcap_record import McapSink
+            try:
+                self._sinks.append(McapSink(self.mcap_path, COLUMNS, self.meta))
+            except BaseException:
+                if self._f is not None:
+                    self._f.close()
+                raise
         self._buf: list[str] = []
         bound = 1_000_000 if dt_s is None or not dt_s > 0 else max(1, int(max_loss_s / dt_s + 1e-9))
         if dt_s is None and flush_every is None:
@@ -108,8 +133,10 @@ class Recorder:
         tmp.replace(self.meta_path)
 
     def write(self, row: tuple[float, ...]) -> None:
+        for s in self._sinks:
+            s.write(row)
         buf = self._buf
-        buf.append(",".join(map(repr, row)))
+        buf.append(",".join(map(repr, row)) if self._f is not None else None)
         self.rows += 1
         if len(buf) >= self._every or row[0] >= self._flush_at:
             self._flush_at = row[0] + self._span
@@ -118,10 +145,14 @@ class Recorder:
     def flush(self) -> None:
         buf = self._buf
         n = len(buf)
-        if n:
-            self._f.write("\n".join(buf) + "\n")
-            buf.clear()
-        self._f.flush()
+        f = self._f
+        if f is not None:
+            if n:
+                f.write("\n".join(buf) + "\n")
+            f.flush()
+        buf.clear()
+        for s in self._sinks:
+            s.flush()
         self.flushes += 1
         now = time.monotonic_ns()
         if n:  # wall time per row of this batch sets the next batch's size
@@ -142,7 +173,13 @@ class Recorder:
         try:
             self.flush()
         finally:
-            self._f.close()
+            if self._f is not None:
+                self._f.close()
+            for s in self._sinks:
+                try:
+                    s.close(result)
+                except Exception as exc:  # the CSV and the meta are still closed
+                    self.failure = f"mcap not closed: {type(exc).__name__}: {exc}"
             if result is not None:
                 self.meta["result"] = result
                 self.meta["status"] = "completed" if result.get("completed") else "stopped"

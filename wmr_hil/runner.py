@@ -16,7 +16,7 @@ from .link import Link, make_link
 from .clock import WallClock
 from .loop import RunResult, run_loop
 from .metrics import MetricsAccumulator
-from .recording import Recorder, recording_name
+from .recording import FORMATS, Recorder, recording_name
 from .sensing_run import (DETECTION_KEYS, build_controller, check_controller, check_plant,
                           default_controllers,
                           detection_result, estimator_meta, oracle_ratios, sensor_model)
@@ -33,10 +33,11 @@ def run_scenario(sc: Scenario, controller: str = "ftc", plant: str = "reference"
                  plant_options: dict[str, Any] | None = None, record_dir: str | Path | None = None,
                  duration_s: float | None = None, realtime: bool = False,
                  clock: Any = None, link_factory: Callable[..., Link] = make_link,
-                 **loop_options: Any) -> RunResult:
+                 record_format: str = "csv", **loop_options: Any) -> RunResult:
     """Run one controller on one plant link: virtual time, or the wall clock with
     ``realtime`` (a :class:`~wmr_hil.clock.WallClock` unless ``clock`` is given).
 
+    ``record_format``: ``csv``, ``mcap`` or ``both`` (with ``record_dir``).
     ``link_factory(plant, **kwargs)`` makes the link (default :func:`~wmr_hil.link.make_link`;
     a caller that keeps plant instances between runs passes its own).
 
@@ -47,7 +48,7 @@ def run_scenario(sc: Scenario, controller: str = "ftc", plant: str = "reference"
     try:
         with stop.interruptible() if stop is not None else contextlib.nullcontext():
             built = _set_up(sc, controller, plant, plant_options, record_dir, duration_s,
-                            realtime, clock, loop_options, link_factory)
+                            realtime, clock, loop_options, link_factory, record_format)
     except BaseException as exc:
         if built is not None:  # stopped between the set-up and the loop
             _release(built[0], built[2], exc)
@@ -70,7 +71,8 @@ def run_scenario(sc: Scenario, controller: str = "ftc", plant: str = "reference"
 
 def _set_up(sc: Scenario, controller: str, plant: str, plant_options: dict[str, Any] | None,
             record_dir: str | Path | None, duration_s: float | None, realtime: bool,
-            clock: Any, loop_options: dict[str, Any], link_factory: Callable[..., Link] = make_link):
+            clock: Any, loop_options: dict[str, Any], link_factory: Callable[..., Link] = make_link,
+            record_format: str = "csv"):
     spec = sc.controller(controller)
     duration = sc.duration_s if duration_s is None else duration_s
     opts = dict(plant_options or {})
@@ -121,6 +123,7 @@ def _set_up(sc: Scenario, controller: str, plant: str, plant_options: dict[str, 
     try:
         if record_dir is not None:
             recorder = Recorder(record_dir, recording_name(sc.name, controller, plant), meta,
+                                formats=FORMATS.get(record_format, (record_format,)),
                                 dt_s=sc.dt_s)
         return link, ctrl, recorder, duration, dict(loop_options, clock=clock), layer
     except BaseException as exc:
@@ -138,7 +141,8 @@ def _release(link: Any, recorder: Recorder | None, exc: BaseException) -> None:
 
 def compare(sc: Scenario, controllers: tuple[str, ...] | None = None,
             plant: str = "reference", plant_options: dict[str, Any] | None = None,
-            record_dir: str | Path | None = None, stop: StopSignals | None = None) -> dict[str, Any]:
+            record_dir: str | Path | None = None, stop: StopSignals | None = None,
+            record_format: str = "csv") -> dict[str, Any]:
     """Run several controllers on one scenario -> the ``compare`` JSON document.
 
     A run that stops (a bus-off, a dead drive) is reported with ``completed: false`` and
@@ -159,7 +163,8 @@ def compare(sc: Scenario, controllers: tuple[str, ...] | None = None,
             if opts and opts.get("log_file"):  # one frame log per run
                 lf = Path(opts["log_file"])
                 opts = dict(opts, log_file=lf.with_name(f"{lf.stem}_{sc.name}_{name}{lf.suffix}"))
-            res = run_scenario(sc, name, plant, opts, record_dir, stop=stop)
+            res = run_scenario(sc, name, plant, opts, record_dir, stop=stop,
+                               record_format=record_format)
         except WmrHilError as exc:
             res = getattr(exc, "result", None)
             if res is None:  # refused at start: nothing ran
