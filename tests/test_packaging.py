@@ -107,6 +107,19 @@ def test_wheel_in_a_fresh_venv_runs_the_main_job_from_an_empty_folder(wheel, tmp
     r = subprocess.run([str(env_dir / "bin" / "wmr-hil"), "scenarios"], cwd=work, env=env,
                        capture_output=True, text=True)
     assert r.returncode == 0 and "case2" in r.stdout, r.stderr
+    # with the transport and MCAP extras: the node entry points by their installed name
+    # (python -m wmr_hil.bridges.<x>), a CAN run on the packaged DBC, an MCAP recording
+    subprocess.run([str(py), "-m", "pip", "install", "-q", f"{wheel}[can,zenoh,mcap]"], check=True,
+                   capture_output=True, text=True, timeout=900)
+    for mod in ("wmr_hil.bridges.can", "wmr_hil.bridges.zenoh"):
+        r = subprocess.run([str(py), "-m", mod, "--help"], cwd=work, env=env, capture_output=True,
+                           text=True, timeout=120)
+        assert r.returncode == 0 and "usage" in r.stdout, r.stderr
+    r = subprocess.run([str(env_dir / "bin" / "wmr-hil"), "run", "case1", "--plant", "can",
+                        "--duration", "0.2", "--record", "rec", "--format", "mcap"],
+                       cwd=work, env=env, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert (work / "rec" / "case1_ftc_can.mcap").stat().st_size > 0
 
 
 def test_python_m_bridges_still_works_in_the_repository():

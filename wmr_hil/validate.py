@@ -85,9 +85,8 @@ def recognise(path: Path, data: dict[str, Any] | None) -> tuple[str, Callable[[P
         return "controllers file", _controllers
     if keys & _SCENARIO_KEYS:
         return "scenario", _scenario
-    if keys and keys <= {"mass_kg", "inertia_kgm2", "wheel_radius_m", "half_track_m", "tau_max_nm",
-                         "wheel_viscous_friction_nms", "wheel_coulomb_friction_nm",
-                         "coulomb_smoothing_radps", "motor_time_constant_s"}:
+    from .config import RobotModel
+    if keys and keys <= set(RobotModel.model_fields):
         return "robot file", _robot
     raise ConfigError(
         f"not a file 'wmr-hil validate' knows: top-level keys {', '.join(sorted(keys)) or 'none'}; "
