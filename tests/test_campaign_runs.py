@@ -195,3 +195,26 @@ def test_report_splits_controllers_by_plant_when_there_are_several(smoke_rows):
     rows = smoke_rows[:4] + [dict(r, plant="fmu", run_id=r["run_id"] + "f") for r in smoke_rows[:4]]
     assert list(summarise(rows)) == ["pid @ reference", "ftc @ reference", "pid @ fmu", "ftc @ fmu"]
     assert list(summarise(smoke_rows)) == ["pid", "ftc"]
+
+
+def test_workers_that_cannot_import_the_package_stop_the_campaign_at_once():
+    import io
+
+    from wmr_hil import __version__
+    from wmr_hil.campaign.execute import CampaignError, _check_workers, worker_version
+
+    class Client:
+        def __init__(self, found):
+            self.found = found
+
+        def run(self, fn, on_error):
+            assert fn is worker_version and on_error == "return"
+            return self.found
+
+    assert worker_version() == __version__
+    with pytest.raises(CampaignError, match="tcp://h:1: ModuleNotFoundError: No module named 'wmr_hil'"):
+        _check_workers(Client({"tcp://h:1": ModuleNotFoundError("No module named 'wmr_hil'"),
+                               "tcp://h:2": __version__}), io.StringIO())
+    out = io.StringIO()
+    _check_workers(Client({"tcp://h:2": "0.0.1"}), out)
+    assert "another wmr-hil" in out.getvalue() and "tcp://h:2 0.0.1" in out.getvalue()

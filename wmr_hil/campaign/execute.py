@@ -133,6 +133,32 @@ def _start_cluster(campaign: Any, workers: int | None, scheduler: str | None, da
     return cluster, client
 
 
+def worker_version() -> str:
+    """Run on each worker: the wmr-hil it imports (a worker without it cannot run a variant)."""
+    from .. import __version__
+
+    return __version__
+
+
+def _check_workers(client: Any, stream: TextIO) -> None:
+    """Every worker can import this package (else every row would be an import error),
+    at this package's version (else a warning: rows may differ)."""
+    from .. import __version__
+
+    try:
+        found = client.run(worker_version, on_error="return")
+    except Exception as exc:  # noqa: BLE001 - a cluster that cannot even run this
+        raise CampaignError(f"--scheduler: the cluster's workers cannot run wmr-hil: {exc}") from exc
+    bad = {w: v for w, v in found.items() if isinstance(v, BaseException)}
+    if bad:
+        raise CampaignError("workers without a usable wmr-hil (install it where each worker runs): "
+                            + "; ".join(f"{w}: {type(e).__name__}: {e}" for w, e in bad.items()))
+    other = {w: v for w, v in found.items() if v != __version__}
+    if other:
+        print(f"warning: workers run another wmr-hil than this {__version__}: "
+              + ", ".join(f"{w} {v}" for w, v in other.items()), file=stream)
+
+
 def _crash_text(exc: BaseException) -> str:
     last = getattr(getattr(exc, "last_worker", None), "address", None)
     tries = getattr(exc, "allowed_failures", None)
@@ -193,6 +219,10 @@ def _execute(campaign: Any, store: ResultStore, pending: list[dict[str, Any]], o
         where = f"the cluster at {client.scheduler.address}" if scheduler else "an embedded cluster"
         print(f"running on {where}: {outcome.workers} worker(s)"
               + (f"; dashboard: {outcome.dashboard}" if outcome.dashboard else ""), file=stream)
+        if outcome.workers == 0:
+            print("warning: the cluster has no worker yet; the runs wait for one", file=stream)
+        else:
+            _check_workers(client, stream)
         try:
             store.record_versions(client.get_versions(check=False))
         except Exception as exc:  # noqa: BLE001 - versions are a record, not a requirement
