@@ -223,6 +223,22 @@ def test_unknown_campaign_and_bad_flags_exit_2(tmp_path):
         load_campaign(tmp_path)
 
 
+def test_sensor_presets_are_a_field_like_any_other(tmp_path):
+    text = f"""
+        [campaign]
+        name = "s"
+        scenarios = ["{BASE}"]
+        controllers = ["ftc"]
+        [grid]
+        "sensors.preset" = [%s]
+        """
+    c = load_campaign(write(tmp_path, text % '"ideal", "mocap", "lidar"'))
+    assert [v["overrides"]["sensors.preset"] for v in c.variants] == ["ideal", "mocap", "lidar"]
+    assert "false_alarms_per_hour" in c.metrics  # what the runs report, picked up by name
+    code, _, err = run_cli("campaign", str(write(tmp_path, text % '"mocap", "sonar"', "bad.toml")))
+    assert code == 2 and "sensors.preset = 'sonar'" in err, err
+
+
 def test_dry_run_lists_the_runs_and_runs_nothing(tmp_path):
     code, out, err = run_cli("campaign", "smoke", "--dry-run", "--out", str(tmp_path / "o"))
     assert code == 0, err

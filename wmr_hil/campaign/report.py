@@ -104,8 +104,12 @@ def format_summary(name: str, summary: dict[str, dict[str, Any]], n_rows: int, n
              "detected", "delay med [ms]", "delay p95 [ms]", "false alarms"]
     lines = []
     for c, s in summary.items():
-        fa = (f"{_f(s['false_alarms_per_hour_median'])}/h (p95 {_f(s['false_alarms_per_hour_p95'])})"
-              if "false_alarms_per_hour_median" in s else f"{s['runs_with_false_alarm']} of {s['ok']} runs")
+        if "false_alarms_per_hour_median" not in s:
+            fa = f"{s['runs_with_false_alarm']} of {s['ok']} runs"
+        elif s["false_alarms_per_hour_median"] is None:
+            fa = "-"  # this controller does not detect
+        else:
+            fa = f"{_f(s['false_alarms_per_hour_median'])}/h (p95 {_f(s['false_alarms_per_hour_p95'])})"
         lines.append([c, str(s["runs"]), str(s["ok"]), str(s["stopped"]), str(s["failed"]),
                       _f(s["rms_after_fault_median_m"]), _f(s["rms_after_fault_p95_m"]),
                       f"{s['detected']}/{s['with_fault']}", _f(s["detection_delay_median_s"], 1e3),
