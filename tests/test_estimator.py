@@ -165,8 +165,9 @@ def test_fault_states_track_a_velocity_loss_once_declared():
 def test_without_fault_states_the_losses_stay_zero():
     est, _ = _open_loop(LIDAR, est_spec=EstimatorSpec(fault_states=False), T=2.0, kv=0.2,
                         start=0.5)
-    est.declare_fault()
-    assert est.dv == est.dw == 0.0 and not est.fault_mode
+    est.declare_fault()  # the pose's process noise is what can follow a fault then
+    assert est.dv == est.dw == 0.0 and est.fault_mode
+    assert est.q[0] == EstimatorSpec().q_xy_fault_m2ps and est.q[3] == 0.0
 
 
 def test_ideal_readings_are_fused_every_tick():

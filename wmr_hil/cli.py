@@ -176,7 +176,7 @@ def cmd_run(args: argparse.Namespace, stop: StopSignals) -> int:
     doc = {"scenario": sc.name, "plant": args.plant, "plant_info": res.plant,
            "realisation": res.realisation, "controllers": {args.controller: row},
            "sensors": sc.sensors.describe(),
-           "observer": res.observer if detecting else None,
+           "observer": dict(res.observer, controller=args.controller) if detecting else None,
            "completed": res.completed, "stop_reason": res.stop_reason, "t_end_s": res.t_end_s,
            "ticks": res.ticks}
     if res.timing is not None:

@@ -90,7 +90,9 @@ class PoseEstimator:
         self._q_nominal = (spec.q_xy_m2ps, spec.q_xy_m2ps, spec.q_theta_rad2ps,
                            fs * spec.q_dv_m2ps3, fs * spec.q_dw_rad2ps3,
                            gs * spec.q_bias_rad2ps3, fs * spec.q_dv_rate_m2ps5)
-        self._q_fault = (spec.q_xy_m2ps, spec.q_xy_m2ps, spec.q_theta_rad2ps,
+        qxy, qth = ((spec.q_xy_m2ps, spec.q_theta_rad2ps) if self.fault_states
+                    else (spec.q_xy_fault_m2ps, spec.q_theta_fault_rad2ps))
+        self._q_fault = (qxy, qxy, qth,
                          fs * spec.q_dv_fault_m2ps3, fs * spec.q_dw_fault_rad2ps3,
                          gs * spec.q_bias_rad2ps3, fs * spec.q_dv_rate_fault_m2ps5)
         self.q = self._q_nominal
@@ -110,7 +112,7 @@ class PoseEstimator:
         self._Pt = tuple(P)
         # accumulated transition since the last covariance propagation: its non-trivial
         # entries (x and y rows: theta, dv, dw, a; theta row: dw; dv row: a = T)
-        self._phi = [0.0] * 9
+        self._phi = [0.0] * 8
         self._atw = 0.0
         self._T = 0.0
         # gyro interval: encoder yaw rate integral since the last gyro sample
@@ -228,37 +230,32 @@ class PoseEstimator:
     # -- covariance -----------------------------------------------------------------------
 
     def _flush(self) -> None:
-        """P <- Phi P Phi' + Q T with the accumulated transition; Phi <- I."""
+        """P <- Phi P Phi' + Q T with the accumulated transition; Phi <- I. Phi's rows x,
+        y, theta, dv are the only non-trivial ones: M = Phi P mixes those rows of P, and
+        M Phi' the same columns of M."""
         T = self._T
         P = self.P
-        xt, xv, xw, xa, yt, yv, yw, ya = self._phi[:8]
+        ph = self._phi
+        xt, xv, xw, xa, yt, yv, yw, ya = ph
         tw = self._atw
-        # M = Phi P: rows x, y, theta, dv change
-        rT, rV, rW, rA = P[IT * N:IT * N + N], P[IV * N:IV * N + N], P[IW * N:IW * N + N], P[IA * N:IA * N + N]
-        Mx = [P[j] + xt * rT[j] + xv * rV[j] + xw * rW[j] + xa * rA[j] for j in _R]
-        My = [P[N + j] + yt * rT[j] + yv * rV[j] + yw * rW[j] + ya * rA[j] for j in _R]
-        Mt = [rT[j] + tw * rW[j] for j in _R]
-        Mv = [rV[j] + T * rA[j] for j in _R]
-        rows = (Mx, My, Mt, Mv, rW, P[IB * N:IB * N + N], rA)
-        # P = M Phi': columns x, y, theta, dv change
-        for i in _R:
-            Mi = rows[i]
-            mt, mv, mw, ma = Mi[IT], Mi[IV], Mi[IW], Mi[IA]
-            k = N * i
-            P[k] = Mi[0] + xt * mt + xv * mv + xw * mw + xa * ma
-            P[k + 1] = Mi[1] + yt * mt + yv * mv + yw * mw + ya * ma
-            P[k + 2] = mt + tw * mw
-            P[k + 3] = mv + T * ma
-            P[k + 4] = mw
-            P[k + 5] = Mi[5]
-            P[k + 6] = ma
+        r0, r1, r2, r3, r4, r5, r6 = (P[0:7], P[7:14], P[14:21], P[21:28], P[28:35],
+                                      P[35:42], P[42:49])
+        rows = ([a + xt * b + xv * c + xw * d + xa * e for a, b, c, d, e in zip(r0, r2, r3, r4, r6)],
+                [a + yt * b + yv * c + yw * d + ya * e for a, b, c, d, e in zip(r1, r2, r3, r4, r6)],
+                [a + tw * d for a, d in zip(r2, r4)],
+                [a + T * e for a, e in zip(r3, r6)],
+                r4, r5, r6)
+        out: list[float] = []
+        for m0, m1, m2, m3, m4, m5, m6 in rows:
+            out += (m0 + xt * m2 + xv * m3 + xw * m4 + xa * m6,
+                    m1 + yt * m2 + yv * m3 + yw * m4 + ya * m6,
+                    m2 + tw * m4, m3 + T * m6, m4, m5, m6)
         if T > 0.0:
             q = self.q
             for i in _R:
-                P[i * N + i] += q[i] * T
-        ph = self._phi
-        for i in range(8):
-            ph[i] = 0.0
+                out[i * 8] += q[i] * T  # the diagonal of a 7 x 7 row-major list
+        self.P = out
+        self._phi = [0.0] * 8
         self._atw = 0.0
         self._T = 0.0
 
@@ -274,12 +271,12 @@ class PoseEstimator:
         self.a += ph[6] * k
         P = self.P
         inv = 1.0 / S
+        out: list[float] = []
         for i in _R:
+            row = P[N * i:N * i + N]
             a = ph[i] * inv
-            if a != 0.0:
-                row = N * i
-                for j in _R:
-                    P[row + j] -= a * ph[j]
+            out += [p - a * q for p, q in zip(row, ph)] if a != 0.0 else row
+        self.P = out
 
     # -- measurements ---------------------------------------------------------------------
 
@@ -296,7 +293,7 @@ class PoseEstimator:
         S = ph[5] - ph[4] + self.gyro_var + self._enc_q2 / (span * span)
         nu = z - (w_mean - self.dw + self.b)
         self._correct(ph, S, nu)
-        self._Pt = tuple(P)
+        self._Pt = tuple(self.P)
         if live:
             self.n_gyro += 1
             self.gyro_nis = nu * nu / S
@@ -350,12 +347,13 @@ class PoseEstimator:
         self.b += K[5][0] * nx + K[5][1] * ny + K[5][2] * nt
         self.a += K[6][0] * nx + K[6][1] * ny + K[6][2] * nt
         r0, r1, r2 = P[0:N], P[N:2 * N], P[2 * N:3 * N]
+        out: list[float] = []
         for i in _R:
             k0, k1, k2 = K[i]
-            row = N * i
-            for j in _R:
-                P[row + j] -= k0 * r0[j] + k1 * r1[j] + k2 * r2[j]
-        self._Pt = tuple(P)
+            out += [p - (k0 * a + k1 * b + k2 * c)
+                    for p, a, b, c in zip(P[N * i:N * i + N], r0, r1, r2)]
+        self.P = out
+        self._Pt = tuple(out)
         return nis
 
     def _pose_arrived(self, stamp: float, zx: float, zy: float, zt: float) -> None:
@@ -397,11 +395,15 @@ class PoseEstimator:
     # -- modes --------------------------------------------------------------------------
 
     def declare_fault(self) -> None:
-        """A fault is declared: agile fault model, fault-state sigmas raised."""
-        if self.fault_mode or not self.fault_states:
+        """A fault is declared: agile fault model, fault-state sigmas raised (without
+        fault states: the pose's process noise raised, for good: nothing tells when the
+        fault is over)."""
+        if self.fault_mode:
             return
         self.fault_mode = True
         self.q = self._q_fault
+        if not self.fault_states:
+            return
         sp = self.spec
         self._flush()
         P = self.P
@@ -414,7 +416,7 @@ class PoseEstimator:
 
     def clear_fault(self) -> None:
         """Back to nominal: the fault states to 0 with their prior sigmas."""
-        if not self.fault_mode:
+        if not self.fault_mode or not self.fault_states:
             return
         self.fault_mode = False
         self.q = self._q_nominal

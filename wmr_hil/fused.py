@@ -178,15 +178,9 @@ class FusedController(Controller):
         return v, w
 
     def _oracle_torques(self, tl: float, tr: float, v: float, w: float) -> tuple[float, float]:
-        """Add the known wheel friction, undo known actuator faults, clip."""
-        rb = self.truth.robot
-        r, R = rb.wheel_radius_m, rb.half_track_m
-        b, tc, ws = rb.wheel_viscous_friction_nms, rb.wheel_coulomb_friction_nm, rb.coulomb_smoothing_radps
-        if b or tc:
-            wl = (v + R * w) / r
-            wr = (v - R * w) / r
-            tl += b * wl + tc * wl / math.sqrt(wl * wl + ws * ws)
-            tr += b * wr + tc * wr / math.sqrt(wr * wr + ws * ws)
+        """Undo the known actuator faults (loss of effectiveness, bias), clip. Friction is
+        left to the i-PID's F_hat, as for the others: measured, adding the known friction
+        as a feed-forward made the oracle 8 % worse on case1_realistic (the motor lag)."""
         (el, er), (bl, br) = self.truth.actuator()
         tl = (tl - bl) / el if el > 1e-3 else tl
         tr = (tr - br) / er if er > 1e-3 else tr

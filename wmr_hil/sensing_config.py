@@ -56,6 +56,10 @@ class EstimatorSpec:
     q_dv_fault_m2ps3: float = 0.05
     q_dw_fault_rad2ps3: float = 0.005
     q_dv_rate_fault_m2ps5: float = 1.0
+    #: without fault states the only way to follow a fault is process noise on the pose:
+    #: once declared, x and y and theta take these (fault_states = false only)
+    q_xy_fault_m2ps: float = 0.1
+    q_theta_fault_rad2ps: float = 1e-2
     #: on declaring a fault the fault states' sigmas are raised to at least these
     dv_sigma_fault_mps: float = 0.2
     dw_sigma_fault_radps: float = 0.05
