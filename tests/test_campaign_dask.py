@@ -9,6 +9,7 @@ missing ones. Every socket the clusters listen on is on 127.0.0.1.
 """
 
 import json
+import re
 import os
 import signal
 import subprocess
@@ -31,6 +32,7 @@ SMOKE = CONFIGS / "campaigns" / "smoke.toml"
 BASE = CONFIGS / "campaigns" / "scenarios" / "smoke_base.toml"
 BIN = Path(sys.executable).parent
 START_TIMEOUT_S = 90
+N_SEEDS = 30  # x2 controllers: enough runs that Ctrl-C after the first finished one lands mid-campaign
 
 
 def comparable(rows):
@@ -189,8 +191,9 @@ def test_ctrl_c_keeps_finished_rows_and_resume_runs_only_the_missing(tmp_path):
         [set]
         duration_s = 4.0
         [grid]
-        seed = [1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15]
+        seed = {list(range(1, N_SEEDS + 1))}
         """))
+    total = 2 * N_SEEDS
     out = tmp_path / "out"
     log = open(tmp_path / "first.log", "w")
     proc = subprocess.Popen([str(BIN / "wmr-hil"), "campaign", str(camp), "--workers", "2",
@@ -198,10 +201,12 @@ def test_ctrl_c_keeps_finished_rows_and_resume_runs_only_the_missing(tmp_path):
                             start_new_session=True)  # its own process group, as a terminal's job
     try:
         deadline = time.monotonic() + START_TIMEOUT_S
-        while not list(out.glob("rows/part-*.parquet")):
+        # the first progress line says a run has finished (rows reach a part file only every
+        # 2 s, which on a fast machine can be after the last run: interrupt on the log instead)
+        while not re.search(r"^\s+[1-9]\d*/\d+ runs", (tmp_path / "first.log").read_text(), re.M):
             assert proc.poll() is None, (tmp_path / "first.log").read_text()
-            assert time.monotonic() < deadline, "no row within the time limit"
-            time.sleep(0.05)
+            assert time.monotonic() < deadline, "no finished run within the time limit"
+            time.sleep(0.02)
         os.killpg(proc.pid, signal.SIGINT)  # what Ctrl-C does: the whole foreground group
         code = proc.wait(timeout=60)
     finally:
@@ -213,18 +218,18 @@ def test_ctrl_c_keeps_finished_rows_and_resume_runs_only_the_missing(tmp_path):
     assert code == 1, first
     assert "campaign stopped (interrupted)" in first and "--resume" in first
     kept = read_rows(out)
-    assert 0 < len(kept) < 30 and all(r["status"] == "ok" for r in kept)
+    assert 0 < len(kept) < total and all(r["status"] == "ok" for r in kept)
     m = read_manifest(out)
     assert m["sessions"][0]["interrupted"] is True and sum(m["sessions"][0]["counts"].values()) == len(kept)
     code, text, err = run_cli("campaign", str(camp), "--out", str(out), "--resume", "--workers", "2",
                               "--no-dashboard")
     assert code == 0, err
-    assert f"30 runs, {len(kept)} already done, {30 - len(kept)} to run" in err
+    assert f"{total} runs, {len(kept)} already done, {total - len(kept)} to run" in err
     rows = read_rows(out)
-    assert len(rows) == 30 and len({r["run_id"] for r in rows}) == 30
+    assert len(rows) == total and len({r["run_id"] for r in rows}) == total
     assert {r["run_id"]: r["finished_at"] for r in rows if r["run_id"] in {k["run_id"] for k in kept}} == \
         {r["run_id"]: r["finished_at"] for r in kept}  # the first session's rows, untouched
     m = read_manifest(out)
-    assert sum(m["sessions"][1]["counts"].values()) == 30 - len(kept)
+    assert sum(m["sessions"][1]["counts"].values()) == total - len(kept)
     code, text, err = run_cli("campaign", str(camp), "--out", str(out), "--resume")
     assert code == 0 and "0 to run" in err

@@ -100,9 +100,10 @@ def check_stopped(p: subprocess.Popen, tmp: Path, csv: Path, sig: signal.Signals
 @pytest.mark.parametrize("mode", ["lockstep", "wall"])
 @pytest.mark.parametrize("link", LINKS)
 def test_signal_is_a_safe_stop_on_every_link(tmp_path, link, mode, sig):
-    args = ["run", "case2", "--plant", link, "--controller", "ftc"]
+    # 30 s either way: in lockstep a fast machine would otherwise finish case 2 before the signal
+    args = ["run", "case2", "--plant", link, "--controller", "ftc", "--duration", "30"]
     if mode == "wall":
-        args += ["--realtime", "--duration", "30"]
+        args += ["--realtime"]
     p, rec = start(args, tmp_path)
     csv = rec / f"case2_ftc_{link}.csv"
     wait_rows(p, csv, 300)
