@@ -66,9 +66,15 @@ def plant_lines(doc: dict[str, Any]) -> list[str]:
     fmu = (doc.get("plant_info") or {}).get("fmu")
     if fmu:
         tok = ("guid", fmu["guid"]) if "guid" in fmu else ("instantiationToken", fmu.get("instantiation_token"))
+        note = (doc["plant_info"].get("plant_note") or "")
         out.append(f"  FMU: {fmu['model_name']} (FMI {fmu['fmi_version']}, {tok[0]} {tok[1]}), "
-                   f"{fmu['path']}; mapping {doc['plant_info'].get('mapping')}")
+                   f"{fmu['path']}; mapping {doc['plant_info'].get('mapping')}"
+                   + (f" ({note})" if note else ""))
     info = doc.get("plant_info") or {}
+    if not fmu and info.get("served_plant"):  # a bus node serving the reference plant, or external
+        note = info.get("plant_note")
+        out.append(f"  plant behind the {info.get('link')} link: {info['served_plant']}"
+                   + (f" ({note})" if note else ""))
     if info.get("profile"):
         pose = info.get("pose_source")
         src = f"localisation node {info.get('pose_node_id')}" if pose == "can" else "controller-side odometry"

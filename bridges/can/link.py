@@ -36,7 +36,7 @@ from .busload import _load_text, profile_load
 from .check import check_link_config
 from .faultbus import FaultInjectingBus, describe_error_frame, open_bus
 from .framelog import _FrameLog
-from .plants import make_plant_factory
+from .plants import make_plant_factory, served_plant
 from .profiles import make_profile
 from .settings import CanSettings, load_settings
 
@@ -89,6 +89,7 @@ class CanLink(Link):
                 + ", so the plant file would do nothing; it is for link.plant = 'fmu' with a "
                 "node this link starts")
         self.plant_config = plant_config
+        self._served: dict[str, Any] | None = None
         self.link_config = link_config
         self.log_file = log_file
         self.rk4_step_s = rk4_step_s
@@ -383,9 +384,11 @@ class CanLink(Link):
         s, prof = self.settings, self.profile
         cfg = s.profile_config
         pose = getattr(cfg, "pose", None)
+        if self._served is None:  # read once: the FMU's model description, not per run
+            self._served = served_plant(s.node, s.plant, self.plant_config)
         d: dict[str, Any] = {"link": self.name, "profile": prof.name, "mode": s.mode,
                              "interface": s.interface, "channel": s.channel, "node": s.node,
-                             "served_plant": s.plant if s.node != "external" else None}
+                             **self._served}
         if pose is None:  # wmr: the pose comes from the drive node's localisation frames
             d["pose_source"] = "can"
             d["pose_node_id"] = s.localisation_node_id

@@ -35,7 +35,8 @@ callbacks and ctypes prototypes), :mod:`.link` (:class:`FmuLink`: lifecycle) and
 :mod:`.exchange` (its per-tick path).
 """
 
-from .archive import FmuInfo, check_binary, inspect_fmu, load_slave
+from .archive import (FmuInfo, check_binary, describe_plant_config, fmu_description, inspect_fmu,
+                      load_slave)
 from .link import FmuLink
 from .mapping import (
     BUILTIN_MODELS,
@@ -58,6 +59,7 @@ from .variables import MappedVariables, lookup_variables
 __all__ = [
     "BUILTIN_MODELS", "BUILTIN_PREFIX", "COMMAND_SIGNALS", "DEFAULT_PLANT_CONFIG",
     "MEASUREMENT_SIGNALS", "PLANTS_DIR", "SECTION_KEYS", "FmuInfo", "FmuLink",
+    "describe_plant_config", "fmu_description",
     "FmuMappingError", "LinkSettings", "MappedVariables", "ParamValue", "PlantMapping",
     "Scaled", "check_binary", "inspect_fmu", "load_mapping", "load_slave",
     "lookup_variables", "resolve_plant_config",

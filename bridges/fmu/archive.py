@@ -59,6 +59,27 @@ def inspect_fmu(mp: PlantMapping) -> FmuInfo:
     return FmuInfo(fmu_file, md, "2.0" if major == "2" else "3.0", ident, binary)
 
 
+def fmu_description(fmu_file: Path, md: Any, fmi_version: str) -> dict[str, Any]:
+    """The FMU in use as the table header, the JSON and the recording name it: path, model
+    name, FMI version, GUID (2.0) or instantiation token (3.0), model identifier, tool."""
+    token_key = "guid" if fmi_version == "2.0" else "instantiation_token"
+    return {"path": str(fmu_file), "model_name": md.modelName, "fmi_version": fmi_version,
+            token_key: md.guid, "model_identifier": md.coSimulation.modelIdentifier,
+            "generation_tool": md.generationTool}
+
+
+def describe_plant_config(plant_config: Any) -> dict[str, Any]:
+    """``{"mapping": ..., "fmu": {...}}`` of the FMU a plant config names, read from its model
+    description without loading the binary: what a node started with this plant config
+    serves (the CAN and zenoh links report it). Refusals as :func:`inspect_fmu`."""
+    from .mapping import resolve_plant_config
+
+    mp = resolve_plant_config(plant_config)
+    info = inspect_fmu(mp)
+    return {"mapping": mp.source,
+            "fmu": fmu_description(info.file, info.model_description, info.fmi_version)}
+
+
 def check_binary(mp: PlantMapping, info: FmuInfo) -> None:
     """Refuse an FMU without a binary for this platform (naming what it has)."""
     with zipfile.ZipFile(info.file) as zf:

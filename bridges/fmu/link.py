@@ -21,7 +21,7 @@ from wmr_hil.link import Link
 from wmr_hil.params import InitialState, RobotParams
 from wmr_hil.signals import Measurement
 
-from .archive import check_binary, inspect_fmu, load_slave
+from .archive import check_binary, fmu_description, inspect_fmu, load_slave
 from .check import check_mapping_file
 from .calls import _LOG_SINKS, _fmi2_callbacks, _status_name, bind_functions
 from .exchange import FmuExchange
@@ -331,13 +331,8 @@ class FmuLink(FmuExchange, Link):
         return True if self.mapping.builtin is not None else None
 
     def describe(self) -> dict[str, Any]:
-        md = self.model_description
-        token_key = "guid" if self.fmi_version == "2.0" else "instantiation_token"
         return {"link": self.name, "mapping": self.mapping.source,
-                "fmu": {"path": str(self.fmu_file), "model_name": md.modelName,
-                        "fmi_version": self.fmi_version, token_key: md.guid,
-                        "model_identifier": md.coSimulation.modelIdentifier,
-                        "generation_tool": md.generationTool}}
+                "fmu": fmu_description(self.fmu_file, self.model_description, self.fmi_version)}
 
     def robot_fields(self) -> frozenset[str]:
         return frozenset(p.ref.partition(".")[2] for p in self.mapping.parameters.values()

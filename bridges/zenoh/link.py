@@ -417,6 +417,17 @@ class ZenohLink(Link):
         self._last_cmd_sent = self._seq
         self.zero_commands += 1
 
+    def describe(self) -> dict[str, Any]:
+        """The plant node and what it serves, as its info queryable reports it (the FMU: path,
+        model name, FMI version, GUID / instantiation token); an external node says it itself."""
+        info = self.node_info
+        d: dict[str, Any] = {"link": self.name, "mode": self.time_mode, "node": self.node_kind,
+                             "robot_id": self.keys.robot_id, "served_plant": info.get("plant")}
+        d.update({k: info[k] for k in ("mapping", "fmu") if k in info})
+        if self.node_kind == "external":
+            d["plant_note"] = "as the external node reports it (its info queryable)"
+        return d
+
     def stats(self) -> dict[str, Any]:
         return {"mode": self.time_mode, "tx": self.tx_count, "rx": self.rx_count,
                 "lost": self.lost, "malformed": self.malformed, "stale": self.stale,

@@ -78,6 +78,8 @@ class ZenohPlantNode:
         # fail early on a bad plant, and learn its channels
         probe = make_plant(plant, self.robot, self.initial, plant_config, rk4_step_s)
         self.plant_channels = sorted(probe.plant_channels)
+        #: what it serves (the FMU: path, model name, FMI version, GUID / token), in its info
+        self.served = {k: v for k, v in probe.describe().items() if k in ("mapping", "fmu")}
         probe.shutdown()
         self._plant: Link | None = None
         self._lock = threading.RLock()
@@ -125,7 +127,7 @@ class ZenohPlantNode:
 
     def info(self) -> dict[str, Any]:
         return {"version": PROTOCOL_VERSION, "robot_id": self.keys.robot_id,
-                "plant": self.plant_kind, "channels": self.plant_channels,
+                "plant": self.plant_kind, **self.served, "channels": self.plant_channels,
                 "robot": asdict(self.robot), "initial": asdict(self.initial),
                 "mode": self.mode, "pid": os.getpid(), "listen": self.listen,
                 "stats": {**self.stats, "last_cmd_seq": self.last_cmd_seq}}
