@@ -233,3 +233,25 @@ def test_ctrl_c_keeps_finished_rows_and_resume_runs_only_the_missing(tmp_path):
     assert sum(m["sessions"][1]["counts"].values()) == total - len(kept)
     code, text, err = run_cli("campaign", str(camp), "--out", str(out), "--resume")
     assert code == 0 and "0 to run" in err
+
+
+def _profiler_enabled() -> bool:
+    import dask
+
+    return bool(dask.config.get("distributed.worker.profile.enabled"))
+
+
+@pytest.mark.parametrize("dashboard", [False, True])
+def test_embedded_workers_profile_only_for_the_dashboard(dashboard):
+    """The workers' statistical profiler (a thread taking the GIL every 10 ms) feeds only
+    the dashboard: off in an embedded cluster without it, on (dask's default) with it."""
+    from wmr_hil.campaign.execute import _start_cluster
+
+    c = load_campaign(SMOKE)
+    cluster, client = _start_cluster(c, 1, None, dashboard, 1)
+    try:
+        found = client.run(_profiler_enabled)
+        assert list(found.values()) == [dashboard], found
+    finally:
+        client.close()
+        cluster.close()

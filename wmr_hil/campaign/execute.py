@@ -117,7 +117,11 @@ def _start_cluster(campaign: Any, workers: int | None, scheduler: str | None, da
         return None, client
     n = workers or max(1, min(os.cpu_count() or 1, n_pending))
     cfg = {"distributed.scheduler.allowed-failures": campaign.spec.campaign.allowed_failures,
-           "distributed.scheduler.worker-saturation": 1.0}
+           "distributed.scheduler.worker-saturation": 1.0,
+           # the statistical profiler wakes every 10 ms in each worker to walk the stacks of
+           # its threads, taking the GIL from the run; it feeds only the dashboard's profile
+           # page, so it runs only when the dashboard is asked for
+           "distributed.worker.profile.enabled": bool(dashboard)}
     with dask.config.set(cfg):
         # the scheduler's HTTP server always listens on a free loopback port (given no
         # address it would take 8787); the dashboard pages are on it when asked for
