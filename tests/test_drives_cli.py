@@ -56,7 +56,7 @@ def test_compare_writes_one_frame_log_per_controller_and_odometry_is_stated(tmp_
                                 "--robot", str(SCENARIOS.parent / "robot.toml"),
                                 "--controllers", str(SCENARIOS.parent / "controllers.toml"))
     assert code == 0, err
-    assert "pose source odometry (controller-side odometry)" in stdout
+    assert "pose source odometry (the state estimator's wheel odometry from the drives' position)" in stdout
     assert (tmp_path / "bus_case1_pid.asc").is_file() and (tmp_path / "bus_case1_ftc.asc").is_file()
 
 

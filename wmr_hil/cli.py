@@ -77,7 +77,8 @@ def plant_lines(doc: dict[str, Any]) -> list[str]:
                    + (f" ({note})" if note else ""))
     if info.get("profile"):
         pose = info.get("pose_source")
-        src = f"localisation node {info.get('pose_node_id')}" if pose == "can" else "controller-side odometry"
+        src = (f"localisation node {info.get('pose_node_id')}" if pose == "can" else
+               f"the state estimator's wheel odometry from the drives' {info.get('odometry_input')}")
         out.append(f"  CAN: profile {info['profile']}, {info.get('mode')}, {info.get('interface')} "
                    f"'{info.get('channel')}'; pose source {pose} ({src})")
     for ch, r in (doc.get("realisation") or {}).items():

@@ -82,6 +82,9 @@ def load_cia402_config(sections: dict[str, Any], base_dir: Path) -> tuple[Cia402
            "must be 1 (synchronous) or 255 (at once)", d["rpdo_transmission_type"])
     p.need("cia402.sync_counter_overflow", d["sync_counter_overflow"] == 0 or 2 <= d["sync_counter_overflow"] <= 240,
            "must be 0 (no counter) or 2..240 (CiA 301 0x1019)", d["sync_counter_overflow"])
+    if pose.odometry_input == "position" and not d["position"]:
+        p.append("pose.odometry_input: 'position' needs the drives' position every cycle: set "
+                 "cia402.position = true (0x6064 in TPDO2), got cia402.position = false")
     ids = [w.node_id for w in wheels.values()]
     if pose.source == "can" and pose.localisation_node_id in ids:
         p.append(f"pose.localisation_node_id: must differ from the drives' node ids {ids}, got "

@@ -17,6 +17,10 @@ from typing import Any
 
 WHEELS = ("left", "right")
 POSE_SOURCES = ("can", "odometry")
+#: what ``odometry`` integrates: ``auto`` = the wheel positions where the drives report them
+#: every cycle (ODrive's Pos_Estimate; CiA 402's 0x6064 with ``cia402.position = true``),
+#: else the velocities
+ODOMETRY_INPUTS = ("auto", "velocity", "position")
 
 
 @dataclass(frozen=True)
@@ -36,9 +40,11 @@ class WheelConfig:
 @dataclass(frozen=True)
 class PoseConfig:
     #: ``can``: PoseXY/PoseTheta frames (wmr.dbc) from a localisation node;
-    #: ``odometry``: wheel odometry integrated on the controller side
+    #: ``odometry``: wheel odometry on the controller side, by the state estimator
     source: str = "can"
     localisation_node_id: int = 3
+    #: ``odometry``'s readings (see :data:`ODOMETRY_INPUTS`)
+    odometry_input: str = "auto"
 
 
 @dataclass(frozen=True)
@@ -50,6 +56,9 @@ class SimConfig:
     heartbeat_period_ms: int = 50
     #: wall mode (ODrive): period of the simulated drives' cyclic feedback
     feedback_period_ms: float = 1.0
+    #: the motor shaft's position at power-up / NMT reset, in motor turns: a real drive's
+    #: position is wherever its encoder is (CiA 402's int32 0x6064 wraps at 2^31 increments)
+    position_start_turns: float = 0.0
 
 
 class Problems(list):
@@ -126,21 +135,32 @@ def load_common(sections: dict[str, Any], p: Problems, max_node_id: int = 127,
     if wheels["left"].node_id == wheels["right"].node_id:
         p.append(f"wheels.right.node_id: must differ from wheels.left.node_id, both are "
                  f"{wheels['left'].node_id}")
-    d = take(sections.get("pose"), "pose", {"source": (str, "can"), "localisation_node_id": (int, 3)}, p)
+    d = take(sections.get("pose"), "pose", {"source": (str, "can"), "localisation_node_id": (int, 3),
+                                            "odometry_input": (str, "auto")}, p)
     p.need("pose.source", d["source"] in POSE_SOURCES, f"must be one of {', '.join(POSE_SOURCES)}",
            d["source"])
     p.need("pose.localisation_node_id", 1 <= d["localisation_node_id"] <= 127,
            "must be a node id 1..127", d["localisation_node_id"])
-    pose = PoseConfig(d["source"], d["localisation_node_id"])
+    p.need("pose.odometry_input", d["odometry_input"] in ODOMETRY_INPUTS,
+           f"must be one of {', '.join(ODOMETRY_INPUTS)}", d["odometry_input"])
+    if d["source"] == "can" and d["odometry_input"] != "auto":
+        p.append(f"pose.odometry_input: only for pose.source = \"odometry\" (the pose comes from "
+                 f"the localisation node with pose.source = \"can\"), got {d['odometry_input']!r}")
+    pose = PoseConfig(d["source"], d["localisation_node_id"], d["odometry_input"])
     d = take(sections.get("sim"), "sim", {"misbehave": (dict, {}), "heartbeat_period_ms": (int, 50),
-                                          "feedback_period_ms": (float, 1.0)}, p)
+                                          "feedback_period_ms": (float, 1.0),
+                                          "position_start_turns": (float, 0.0)}, p)
     for k, v in d["misbehave"].items():
         p.need(f"sim.misbehave.{k}", k in WHEELS, "must name a wheel (left, right)", k)
         p.need(f"sim.misbehave.{k}", isinstance(v, str), "expected a string 'kind' or 'kind@N'", v)
     p.need("sim.heartbeat_period_ms", 1 <= d["heartbeat_period_ms"] <= 65535, "must be 1..65535 ms",
            d["heartbeat_period_ms"])
     p.need("sim.feedback_period_ms", d["feedback_period_ms"] > 0, "must be > 0", d["feedback_period_ms"])
-    sim = SimConfig(dict(d["misbehave"]), d["heartbeat_period_ms"], d["feedback_period_ms"])
+    p.need("sim.position_start_turns", math.isfinite(d["position_start_turns"])
+           and abs(d["position_start_turns"]) <= 1e6, "must be a finite number of motor turns, "
+           "|turns| <= 1e6", d["position_start_turns"])
+    sim = SimConfig(dict(d["misbehave"]), d["heartbeat_period_ms"], d["feedback_period_ms"],
+                    d["position_start_turns"])
     return wheels, pose, sim
 
 

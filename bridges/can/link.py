@@ -395,6 +395,9 @@ class CanLink(Link):
         else:
             d["pose_source"] = pose.source
             d["pose_node_id"] = pose.localisation_node_id if pose.source == "can" else None
+            if pose.source == "odometry":  # the state estimator's wheel odometry, on what
+                d["pose_estimator"] = "wmr_hil.estimator.PoseEstimator (wheel odometry, no pose fused)"
+                d["odometry_input"] = prof.odometry_input
             d["drives"] = {w.name: {"node_id": w.node_id, "direction": w.direction,
                                     "gear_ratio": w.gear_ratio} for w in cfg.wheels.values()}
         if self.log_file is not None:

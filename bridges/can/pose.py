@@ -4,8 +4,13 @@
   of ``configs/can/wmr.dbc``, at function code | the localisation node id; ``PoseTheta``
   carries a cycle counter). A simulated localisation node also takes the plant-fault frames
   and announces the plant channels it serves in its heartbeat (``HeartbeatDrive`` layout).
-- ``odometry``: the wheel speeds the drives report, integrated on the controller side
-  (:class:`Odometry`). It cannot see the paper's velocity losses (the wheels do not).
+- ``odometry``: wheel odometry on the controller side, by the project's state estimator
+  (:class:`EstimatorOdometry`: :class:`wmr_hil.estimator.PoseEstimator` with no pose source
+  and no gyro, so nothing is fused: it integrates the wheel readings) from the drives'
+  wheel positions where they report them, else their velocities. It cannot see the paper's
+  velocity losses (the wheels do not). :class:`Odometry` is the plain integrator the link
+  used before; the estimator path agrees with it exactly on a line and to O((w h)^2)
+  relative on an arc (tests/test_odometry.py).
 
 Decoders are small pure functions over bytes (``ValueError`` on a bad frame).
 """
@@ -14,8 +19,13 @@ from __future__ import annotations
 
 import math
 import struct
+from typing import Any
+
+from wmr_hil.sensors import Sensed
 
 from .settings import PLANT_FAULT_FRAMES
+
+_NO_T = -math.inf  # no pose sample, no gyro sample
 
 # function codes of the wmr.dbc frames (the node id is or-ed in)
 FC_POSE_XY, FC_POSE_THETA, FC_FAULT_MASS, FC_FAULT_LOSS, FC_HEARTBEAT = 0x180, 0x280, 0x300, 0x400, 0x700
@@ -85,8 +95,70 @@ def encode_plant_fault(name: str, values: dict[str, float]) -> bytes:
     return _PF.pack(values.get(ca, 0.0), values.get(cb, 0.0))
 
 
+class EstimatorOdometry:
+    """``pose.source = "odometry"``: the drives' wheel readings integrated by the project's
+    state estimator (:class:`wmr_hil.estimator.PoseEstimator`, the EKF every controller
+    runs on under real sensing) with no pose source and no gyro: no measurement is fused, so
+    it is its prediction alone, the midpoint-heading integration of the wheel-side body
+    velocities (and its covariance is never propagated: nothing asks for it).
+
+    ``from_position``: each cycle's wheel *positions* [rad, the paper's sense, unwrapped]
+    are the readings; the mean wheel speeds over the cycle are their differences over
+    ``dt_s`` (as encoder counts are in :mod:`wmr_hil.sensors`), so the distance each wheel
+    rolled is exact whatever ``dt_s`` is (wall clock, lost cycles). Else the instantaneous
+    wheel speeds at the cycle's end, averaged with the last ones (trapezoid) by the
+    estimator itself. Time enters as ``dt_s``."""
+
+    __slots__ = ("est", "r", "R", "t", "ql", "qr", "from_position", "_k")
+
+    def __init__(self, robot: Any, dt_s: float, x_m: float, y_m: float, theta_rad: float,
+                 wl_radps: float, wr_radps: float, ql_rad: float | None = None,
+                 qr_rad: float | None = None):
+        from wmr_hil.estimator import PoseEstimator
+        from wmr_hil.params import InitialState
+        from wmr_hil.sensing_config import EstimatorSpec
+        from wmr_hil.sensors import EncoderSpec, SensorSpec
+
+        self.r, self.R = robot.wheel_radius_m, robot.half_track_m
+        self.from_position = ql_rad is not None and qr_rad is not None
+        #: wheel odometry only: no pose source, no gyro, no fault states (nothing observes them)
+        sensors = SensorSpec("drive odometry", pose=None, encoders=EncoderSpec(), gyro=None,
+                             ideal=False)
+        self.est = est = PoseEstimator(EstimatorSpec(fault_states=False), sensors, robot, dt_s,
+                                       InitialState(x_m=x_m, y_m=y_m, theta_rad=theta_rad))
+        # readings are the mean speeds over the cycle (position differences), as encoder
+        # counts are; else instantaneous speeds (the estimator takes the trapezoid)
+        est.enc_avg = self.from_position
+        self.ql, self.qr = ql_rad, qr_rad
+        self.t = 0.0
+        self._k = (0.5 * self.r, self.r / (2.0 * self.R))
+        self._step(wl_radps, wr_radps)
+
+    def _step(self, wl: float, wr: float) -> tuple[float, float, float]:
+        kv, kw = self._k
+        t = self.t
+        reading = Sensed(t, 0.0, 0.0, 0.0, kv * (wl + wr), kw * (wl - wr), wl, wr, _NO_T, 0.0, _NO_T)
+        return self.est.step(reading, t, 0.0)
+
+    def update(self, wl_radps: float, wr_radps: float, dt_s: float,
+               ql_rad: float | None = None, qr_rad: float | None = None) -> tuple[float, float, float]:
+        """One cycle: the wheel speeds at its end (and, ``from_position``, the wheel
+        positions) over ``dt_s`` -> the pose at its end."""
+        est = self.est
+        if not dt_s > 0.0:  # no time passed: nothing to integrate (keep the last positions)
+            return est.x, est.y, est.th
+        self.t += dt_s
+        if self.from_position:
+            wl_radps = (ql_rad - self.ql) / dt_s
+            wr_radps = (qr_rad - self.qr) / dt_s
+            self.ql, self.qr = ql_rad, qr_rad
+        return self._step(wl_radps, wr_radps)
+
+
 class Odometry:
-    """Controller-side wheel odometry: the pose integrated from the wheel-side body
+    """The plain integrator (the link's odometry before it ran on the state estimator; now
+    the reference :class:`EstimatorOdometry` is checked against): the pose integrated from
+    the wheel-side body
     velocities reported at the end of each interval, with their mean over the interval
     (trapezoid, exact in heading for a constant acceleration) along an arc (the heading at
     mid-interval). Pure; time enters as ``dt_s``."""

@@ -21,6 +21,7 @@ Stop: target torque 0, shutdown (0x06), NMT pre-operational.
 from __future__ import annotations
 
 import logging
+import math
 import struct
 import time
 from typing import Any, Callable
@@ -50,6 +51,15 @@ def decode_tpdo1(data: bytes) -> tuple[int, int, int]:
 
 def encode_rpdo1(controlword: int, target_torque_permille: int) -> bytes:
     return _RPDO1.pack(controlword, target_torque_permille)
+
+
+_I32 = struct.Struct("<i")
+
+
+def _i32(v: int) -> int:
+    """An SDO-read 0x6064 (canopen gives the EDS's INTEGER32 signed; be sure)."""
+    return (v + 0x80000000) % 0x100000000 - 0x80000000
+
 _K_TL, _K_TR, _K_HB, _K_EMCY, _K_POS = range(5)
 
 
@@ -105,6 +115,11 @@ class Cia402Profile(RealDriveProfile):
         self._sync_n = 0
         self.statusword = [0, 0]
         self.position_raw = [0, 0]
+        #: wheel rad (the paper's sense) per increment of 0x6064, per wheel; the position
+        #: unwrapped (int32 increments summed since the start)
+        self._pos_k = [w.direction * 2.0 * math.pi / (cfg.encoder_counts_per_rev * w.gear_ratio)
+                       for w in self.wheels]
+        self._pos_sum = [0, 0]
         self.torque_actual = [0, 0]
         self._hb_state: list[int | None] = [None, None]
         self._boot = [False, False]
@@ -207,6 +222,10 @@ class Cia402Profile(RealDriveProfile):
             for k in range(2):
                 self._enable(k)
             wl, wr = (self._sdo_read(k, co.VELOCITY_ACTUAL) * self._vel_k[k] for k in range(2))
+            if cfg.position:
+                self.position_raw = [_i32(self._sdo_read(k, co.POSITION_ACTUAL)) for k in range(2)]
+                self._pos_sum = [0, 0]
+                self._q = [0.0, 0.0]
             x, y, th = self._initial_pose(cfg.state_timeout_s)
             log.info("cia402: both drives in OPERATION ENABLED after %.3f s", time.monotonic() - t0)
         self._sync_n = 0
@@ -341,12 +360,19 @@ class Cia402Profile(RealDriveProfile):
             else:  # _K_POS
                 if len(data) != 4:
                     raise ValueError(f"TPDO2: expected 4 bytes, got {len(data)}")
-                self.position_raw[self._wheel_of[fid - 0x280]] = struct.unpack("<i", data)[0]
-                return False
+                w = self._wheel_of[fid - 0x280]
+                raw = _I32.unpack(data)[0]
+                # int32 increments wrap: the step since the last one, modulo 2^32
+                self._pos_sum[w] += (raw - self.position_raw[w] + 0x80000000) % 0x100000000 - 0x80000000
+                self.position_raw[w] = raw
+                self._q[w] = self._pos_sum[w] * self._pos_k[w]
         except ValueError:
             self.link.counts["bad_payload"] += 1
             return False
         return self._try_complete(f)
+
+    def reports_position(self, config: Any) -> bool:
+        return bool(config.position)  # 0x6064 in TPDO2, on SYNC
 
     def _left_enabled(self, w: int, sw: int) -> None:
         st = co.state_of(sw) if self._valid(sw) else "no 402 state"

@@ -166,6 +166,7 @@ class OdriveProfile(RealDriveProfile):
                 if kind == _K_ENC:
                     pos, vel = op.decode_encoder_estimates(data)
                     self.position_turns[k] = pos
+                    self._q[k] = pos * self._vel_k[k]  # wheel rad (turns x 2 pi x direction / gear)
                     self._got_enc[k] = True
                     if k == 0:
                         self._wl = vel * self._vel_k[0]
@@ -182,6 +183,9 @@ class OdriveProfile(RealDriveProfile):
             self.link.counts["bad_payload"] += 1
             return False
         return self._try_complete(f)
+
+    def reports_position(self, config: Any) -> bool:
+        return True  # Pos_Estimate in every Get_Encoder_Estimates
 
     def _on_heartbeat(self, k: int, err: int, state: int, ts: float) -> None:
         self.axis_state[k] = state

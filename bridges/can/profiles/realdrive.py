@@ -1,10 +1,12 @@
 """What the real-drive profiles (``cia402``, ``odrive``) share: the pose source (the
-localisation node's frames, or controller-side odometry), the simulated localisation node's
+localisation node's frames, or wheel odometry on the project's state estimator,
+:class:`..pose.EstimatorOdometry`), the simulated localisation node's
 heartbeat and plant-fault frames, a heartbeat consumer per drive, and the receive thread
 used only while a bring-up step blocks (SDO, waiting for a state).
 
 Per tick a subclass stores both wheels' speeds (``_wl``/``_wr``, rad/s in the paper's
-convention) and calls :meth:`_try_complete` on the frame that may complete the cycle.
+convention) and, where odometry runs on the wheel positions, both positions (``_q``, rad,
+unwrapped), and calls :meth:`_try_complete` on the frame that may complete the cycle.
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ from wmr_hil.exceptions import LinkInitializationError
 from ..drives_config import WHEELS
 from ..plants import channels_of
 from ..pose import (
-    Odometry,
+    EstimatorOdometry,
     decode_localisation_heartbeat,
     decode_pose_theta,
     decode_pose_xy,
@@ -50,7 +52,13 @@ class RealDriveProfile(DriveProfile):
             self._pf_ids = {"PlantFaultMass": loc["PlantFaultMass"], "PlantFaultLoss": loc["PlantFaultLoss"]}
         else:
             self._pose_xy_id = self._pose_th_id = self._loc_hb_id = -1
-        self._odo = Odometry()
+        inp = config.pose.odometry_input
+        #: odometry from the wheel positions (where the drives report them), else velocities
+        self.odo_from_position = not self.use_pose and (
+            inp == "position" or (inp == "auto" and self.reports_position(config)))
+        self._odo: EstimatorOdometry | None = None
+        #: this cycle's wheel positions (rad, the paper's sense, unwrapped), when used
+        self._q: list[float | None] = [None, None]
         self._wl: float | None = None
         self._wr: float | None = None
         self._pxy: tuple | None = None
@@ -72,6 +80,15 @@ class RealDriveProfile(DriveProfile):
         self._hb_deadline = float("inf")
         self._hb_timeout_s = heartbeat_timeout_s
         self._hb_timeout_ns = int(heartbeat_timeout_s * 1e9)
+
+    def reports_position(self, config: Any) -> bool:
+        """Whether the drives report their position every cycle (a subclass says)."""
+        return False
+
+    @property
+    def odometry_input(self) -> str | None:
+        """What ``pose.source = "odometry"`` integrates: ``position`` or ``velocity``."""
+        return None if self.use_pose else ("position" if self.odo_from_position else "velocity")
 
     def _who(self, k: int) -> str:
         w = self.wheels[k]
@@ -132,7 +149,13 @@ class RealDriveProfile(DriveProfile):
 
     def _begin_cyclic(self, x: float, y: float, th: float, wl: float, wr: float) -> Any:
         lk = self.link
-        self._odo = Odometry(x, y, th, lk._r * (wl + wr) * 0.5, lk._r * (wl - wr) / (2.0 * lk._R))
+        if not self.use_pose:  # the estimator's wheel odometry, from this first reading
+            q = self._q if self.odo_from_position else (None, None)
+            if self.odo_from_position and None in q:
+                raise LinkInitializationError(f"{self.name}: no wheel position at the start "
+                                              "(pose.odometry_input needs it)")
+            self._odo = EstimatorOdometry(lk.robot, lk.dt_s, x, y, th, wl, wr, q[0], q[1])
+        self._q = [None, None]
         # the last pose seen (a simulated bench on its own clock may have stepped already)
         self._last_c = self._pth[1] if self._pth is not None else 0
         self._wl = self._wr = None
@@ -195,7 +218,15 @@ class RealDriveProfile(DriveProfile):
             x, y, th = pxy[0], pxy[1], pth[0]
         else:
             dt = lk.dt_s if self._lockstep else (self._last_tx_ns - self._prev_tx_ns) * 1e-9
-            x, y, th = self._odo.update(lk._r * (wl + wr) * 0.5, lk._r * (wl - wr) / (2.0 * lk._R), dt)
+            if self.odo_from_position:
+                q = self._q
+                ql, qr = q
+                if ql is None or qr is None:
+                    return False
+                x, y, th = self._odo.update(wl, wr, dt, ql, qr)
+                q[0] = q[1] = None
+            else:
+                x, y, th = self._odo.update(wl, wr, dt)
         self._wl = self._wr = self._pxy = self._pth = None
         if self._lockstep:  # the drives' active time since their heartbeats (see supervise)
             d = f.timestamp - self._last_rx_ts
@@ -249,6 +280,7 @@ class RealDriveProfile(DriveProfile):
 
     def timeout_message(self, timeout_s: float, t_s: float) -> str:
         got = [n for n, v in (("left wheel", self._wl), ("right wheel", self._wr),
+                              ("left position", self._q[0]), ("right position", self._q[1]),
                               ("PoseXY", self._pxy), ("PoseTheta", self._pth)) if v is not None]
         ids = ", ".join(str(w.node_id) for w in self.wheels)
         return (f"can: no feedback for cycle {self._cycle} from the {self.name} drives (nodes {ids}) "

@@ -53,6 +53,7 @@ class SimBench:
         self.remote_handlers: dict[int, Callable[[can.Message], None]] = {}
         self._timers: list[list[Any]] = []  # [due_monotonic_s, fn(now) -> next due or None]
         self.m: Measurement | None = None
+        self.m_prev: Measurement | None = None
         self.steps = 0
         self.stepped = True  # a reset is due before the first run
         self.plant_error: str | None = None
@@ -208,6 +209,8 @@ class SimBench:
             log.error("sim bench: plant step failed: %s", exc)
             self.plant_error = f"plant step failed: {exc}"  # the drives say so first (EMCY...)
             return None
+        #: the measurement before this step (the drives integrate their positions over it)
+        self.m_prev = self.m
         self.m = m
         self.steps += 1
         self.stepped = True

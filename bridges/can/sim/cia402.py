@@ -57,7 +57,8 @@ class SimCia402Drive:
         self.target = 0
         self.mode = 0
         self.error_register = 0
-        self.angle_rad = 0.0  # motor shaft
+        #: motor shaft [rad]; from ``sim.position_start_turns`` at power-up and reset
+        self.angle_rad = group.cfg.sim.position_start_turns * 2.0 * math.pi
         self.applied_permille = 0
         self.hb_period_s = 0.0
         self.hb_silent = self.kind == "no_heartbeat"
@@ -127,7 +128,7 @@ class SimCia402Drive:
                 self.state = co.FAULT if self.kind == "fault" else co.SWITCH_ON_DISABLED
                 self.controlword = self.target = self.mode = 0
                 self.error_register = 0
-                self.angle_rad = 0.0
+                self.angle_rad = self.group.cfg.sim.position_start_turns * 2.0 * math.pi
                 self.node.data_store.clear()
                 self.hb_period_s = self._od(co.PRODUCER_HEARTBEAT) / 1000.0
             self.nmt = 0x7F
@@ -209,9 +210,14 @@ class SimCia402Drive:
                                                              self._od(co.RATED_TORQUE)))
 
     def after_step(self, h_s: float) -> None:
-        m = self.bench.m
-        w = m.wheel_left_radps if self.wheel.name == "left" else m.wheel_right_radps
-        self.angle_rad += w * self.wheel.gear_ratio * self.wheel.direction * h_s
+        """The motor shaft's angle over the step: the trapezoid of the wheel speed at its
+        start and end (exact for the paper's plant: constant torque, linear speed)."""
+        b = self.bench
+        left = self.wheel.name == "left"
+        w = b.m.wheel_left_radps if left else b.m.wheel_right_radps
+        p = b.m_prev
+        w0 = w if p is None else (p.wheel_left_radps if left else p.wheel_right_radps)
+        self.angle_rad += 0.5 * (w0 + w) * self.wheel.gear_ratio * self.wheel.direction * h_s
 
     def fault(self, code: int, register: int) -> None:
         self.state = co.FAULT

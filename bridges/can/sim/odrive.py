@@ -44,7 +44,7 @@ class SimOdriveAxis:
         self.control_mode, self.input_mode = 0, 0
         self.torque = 0.0
         self.fresh = False
-        self.pos_turns = 0.0
+        self.pos_turns = group.cfg.sim.position_start_turns  # Pos_Estimate [motor turns]
         self.hb_silent = self.kind == "no_heartbeat"
         b = self.bench
         fid = lambda c: op.frame_id(self.id, c)  # noqa: E731
@@ -121,7 +121,11 @@ class SimOdriveAxis:
                         op.encode_encoder_estimates(self.pos_turns, vel))
 
     def after_step(self, h_s: float, n: int) -> None:
-        self.pos_turns += self.wheel_speed() * self.wheel.gear_ratio * self.wheel.direction * h_s / (2.0 * math.pi)
+        # the trapezoid of the wheel speed over the step (exact for the paper's plant)
+        p = self.bench.m_prev
+        w = self.wheel_speed()
+        w0 = w if p is None else (p.wheel_left_radps if self.wheel.name == "left" else p.wheel_right_radps)
+        self.pos_turns += 0.5 * (w0 + w) * self.wheel.gear_ratio * self.wheel.direction * h_s / (2.0 * math.pi)
         if self.after and n == self.after:
             if self.kind == "axis_error":
                 self.error |= op.SIM_AXIS_ERROR[self.fw]
@@ -152,7 +156,7 @@ class SimOdriveAxes:
 
     def _on_reset(self) -> None:
         for a in self.axes:
-            a.pos_turns = 0.0
+            a.pos_turns = self.cfg.sim.position_start_turns
             a.fresh = False
 
     def _step(self, h: float) -> None:
