@@ -233,6 +233,8 @@ class IsolationModel(BaseModel):
     torque_threshold_nm: Pos = 0.05
     #: ... and above this fraction of the torque asked of that drive
     torque_rel_threshold: Pos = 0.35
+    #: ... plus this fraction of the friction the robot's model expects (its uncertainty)
+    friction_rel_threshold: NonNeg = 0.25
     #: how long a flag must hold before it is reported [s]
     hold_s: Pos = 0.02
     #: a wheel is isolated when its residual is this many times the other's

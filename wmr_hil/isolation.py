@@ -9,10 +9,19 @@ Two residuals, each mapped into wheel space with the controller's nominal model
   wheel, a wheel losing speed, or a biased encoder shows on its own wheel only; the
   paper's case 2 faults (Dv = 0.25 v sin t with Dw = 0.3 w) show on both.
 - **torque** (from the i-PID's F_hat, eq. 16-17): what the drives deliver less than
-  commanded, ``(tau_left, tau_right) = A^-1 F_hat``. A drive losing effectiveness shows on
-  its own wheel, but only while torque is asked of it (a robot cruising without friction
-  needs none), and only where it exceeds what the model error alone gives (a relative
-threshold against the torque asked).
+  commanded, ``(tau_left, tau_right) = A^-1 F_hat``, *plus the friction the robot's own
+  model expects* at the measured wheel speed, ``b w + tau_c w / sqrt(w^2 + w_s^2)``
+  (:class:`~wmr_hil.params.RobotParams`; 0 on Table 1's frictionless robot, where the
+  residual is A^-1 F_hat exactly). F_hat absorbs everything the nominal rigid-body model
+  leaves out, and friction is a torque deficit the drives always have: without the
+  model's friction, a fault-free robot with friction (``case1_realistic``: 0.365 N m on a
+  circle, 100 % of the torque asked) reads as "both drive torques" at once. A drive
+  losing effectiveness k leaves ``-k tau`` on its own wheel, but only while torque is
+  asked of it, and only where it exceeds what the model errors alone give: the +-20 %
+  mass/inertia error gives at most 25 % of the *inertial* torque (the torque asked less
+  the expected friction), a friction error at most ``friction_rel`` of the expected
+  friction; the threshold is ``torque_rel * |tau - f| + friction_rel * |f|`` (and at least
+  ``torque_threshold``).
 
 A residual is *flagged* once it exceeds its threshold continuously for ``hold_s``; the
 channel is the wheel whose residual is ``ratio`` times the other's, else ``both``.
@@ -29,13 +38,19 @@ from .params import RobotParams
 
 class Isolator:
     __slots__ = ("r", "R", "m", "I", "t0", "thr_w", "thr_tau", "rel_tau", "hold", "ratio",
-                 "_since_v", "_since_t", "velocity", "torque", "_cand_v", "_cand_t")
+                 "_since_v", "_since_t", "velocity", "torque", "_cand_v", "_cand_t",
+                 "b", "tc", "ws2", "rel_f")
 
     def __init__(self, model: RobotParams, t0_s: float, wheel_threshold_radps: float = 0.3,
                  torque_threshold_nm: float = 0.05, hold_s: float = 0.02, ratio: float = 3.0,
-                 torque_rel_threshold: float = 0.35):
+                 torque_rel_threshold: float = 0.35, friction_rel_threshold: float = 0.25):
         self.r, self.R = model.wheel_radius_m, model.half_track_m
         self.m, self.I = model.mass_kg, model.inertia_kgm2
+        # the friction the model expects (the plant's smooth Coulomb sign, wmr_hil/plant.py)
+        self.b = model.wheel_viscous_friction_nms
+        self.tc = model.wheel_coulomb_friction_nm
+        self.ws2 = model.coulomb_smoothing_radps ** 2
+        self.rel_f = friction_rel_threshold
         self.t0 = t0_s
         self.thr_w, self.thr_tau, self.hold, self.ratio = (
             wheel_threshold_radps, torque_threshold_nm, hold_s, ratio)
@@ -54,8 +69,12 @@ class Isolator:
             return "right"
         return "both"
 
+    def friction(self, w: float) -> float:
+        """The friction torque the model expects on a wheel turning at ``w`` [N m]."""
+        return self.b * w + self.tc * w / (w * w + self.ws2) ** 0.5
+
     def add(self, t: float, dv: float, dw: float, Fv: float, Fw: float,
-            tau_l: float = 0.0, tau_r: float = 0.0) -> None:
+            tau_l: float = 0.0, tau_r: float = 0.0, w_l: float = 0.0, w_r: float = 0.0) -> None:
         if t < self.t0:
             return
         if self.velocity is None:
@@ -76,11 +95,20 @@ class Isolator:
             a = 0.5 * self.r * self.m * Fv
             b = 0.5 * self.r * self.I * Fw / self.R
             tl, tr = a + b, a - b
-            # a torque residual counts when it is large both absolutely and against the
-            # torque asked: the +-20 % mass/inertia model error gives up to ~25 % of it
-            rel = self.rel_tau
-            hit_l = abs(tl) > self.thr_tau and abs(tl) > rel * abs(tau_l)
-            hit_r = abs(tr) > self.thr_tau and abs(tr) > rel * abs(tau_r)
+            if self.b or self.tc:  # F_hat holds -f: the expected friction is no fault
+                fl, fr = self.friction(w_l), self.friction(w_r)
+                tl += fl
+                tr += fr
+            else:
+                fl = fr = 0.0
+            # a torque residual counts when it is large both absolutely and against what
+            # the model errors give: the +-20 % mass/inertia error up to ~25 % of the
+            # inertial torque (asked less friction), friction's error rel_f of friction
+            rel, rel_f = self.rel_tau, self.rel_f
+            hit_l = (abs(tl) > self.thr_tau
+                     and abs(tl) > rel * abs(tau_l - fl) + rel_f * abs(fl))
+            hit_r = (abs(tr) > self.thr_tau
+                     and abs(tr) > rel * abs(tau_r - fr) + rel_f * abs(fr))
             if hit_l or hit_r:
                 which = "both" if (hit_l and hit_r) else ("left" if hit_l else "right")
                 if self._since_t is None or which != self._cand_t:

@@ -207,7 +207,7 @@ def run_loop(link: Link, controller: Controller, faults: Any, dt_s: float,
                 metrics.add(t, ex, ey, eth, controller.dv_hat, controller.dw_hat, dv_true, dw_true)
                 if isolator is not None:
                     isolator.add(t, controller.dv_hat, controller.dw_hat, inner.F_v, inner.F_w,
-                                 tl, tr)
+                                 tl, tr, m.wheel_left_radps, m.wheel_right_radps)
                 if telemetry is not None:
                     telemetry.tick(ticks, t, m, controller, ex, ey, eth)
                 ta, tb = layer.command(tl, tr)

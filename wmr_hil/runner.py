@@ -87,7 +87,8 @@ def _set_up(sc: Scenario, controller: str, plant: str, plant_options: dict[str, 
         from .isolation import Isolator
         cfg = sc.isolation
         iso = Isolator(spec.model, sc.eval_start_s, cfg.wheel_threshold_radps,
-                       cfg.torque_threshold_nm, cfg.hold_s, cfg.ratio, cfg.torque_rel_threshold)
+                       cfg.torque_threshold_nm, cfg.hold_s, cfg.ratio, cfg.torque_rel_threshold,
+                       cfg.friction_rel_threshold)
     loop_options.setdefault("isolator", iso)
     link = link_factory(plant, robot=sc.robot, initial=sc.initial, dt_s=sc.dt_s,
                         rk4_step_s=sc.rk4_step_s, **opts)
