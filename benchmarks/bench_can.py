@@ -15,9 +15,11 @@ Each round (the order inside a round alternates between rounds) measures:
   the CAN link in lockstep (virtual time), case 2, ``ftc``, fault layer, metrics and
   isolation, exactly as ``wmr-hil compare case2 --plant can`` runs it (one tick: plant
   fault frames when they change, TorqueCmd, SYNC; WheelFbLeft/Right, PoseXY, PoseTheta):
-    - ``thread``: the node on its own thread (the default, ``link.inline_node = false``);
-    - ``inline``: the simulated drive node served on the caller's thread
-      (``link.inline_node = true``).
+    - ``inline``: the simulated drive node served on the caller's thread (the default,
+      ``link.inline_node = true``);
+    - ``thread``: the node on its own thread (``link.inline_node = false``);
+    - ``inline, stock bus``: inline, on python-can's own ``VirtualBus`` instead of the
+      link's ``FastVirtualBus`` (bridges/can/vbus.py: the same bus without ``deepcopy``).
   Per tick = the median gap between consecutive ticks, and the mean (the run's wall time
   per tick, which includes the scheduler's preemptions).
 After the rounds, once: the 1 kHz wall-clock loop (``run_realtime``, node thread serving the
@@ -41,10 +43,11 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
 import can  # noqa: E402
+from can.interfaces.virtual import VirtualBus  # noqa: E402
 
 from benchutil import Rounds, machine_state, median, pct  # noqa: E402
 
-from wmr_hil.bridges.can import CanLink  # noqa: E402
+from wmr_hil.bridges.can import CanLink, faultbus  # noqa: E402
 from wmr_hil.config import load_scenario  # noqa: E402
 from wmr_hil.controllers import Controller  # noqa: E402
 from wmr_hil.isolation import Isolator  # noqa: E402
@@ -124,9 +127,16 @@ def case2_parts(sc):
     return Controller(spec, sc.trajectory, sc.dt_s), iso, build_metrics(sc)
 
 
-def lockstep_ticks(sc, n: int, plant: str, inline: bool) -> tuple[list[int], dict]:
-    link = CanLink(sc.robot, sc.initial, sc.dt_s, plant=plant, inline_node=inline,
-                   channel=f"bench-ls-{uuid.uuid4().hex[:8]}")
+def lockstep_ticks(sc, n: int, plant: str, inline: bool, stock_bus: bool = False
+                   ) -> tuple[list[int], dict]:
+    fast = faultbus.virtual_bus
+    if stock_bus:  # the link and its node open python-can's own VirtualBus
+        faultbus.virtual_bus = lambda channel, **kw: VirtualBus(channel=channel, **kw)
+    try:
+        link = CanLink(sc.robot, sc.initial, sc.dt_s, plant=plant, inline_node=inline,
+                       channel=f"bench-ls-{uuid.uuid4().hex[:8]}")
+    finally:
+        faultbus.virtual_bus = fast
     ctrl, iso, met = case2_parts(sc)
     stamps: list[int] = []
     ns = time.perf_counter_ns
@@ -181,7 +191,8 @@ def main(argv: list[str] | None = None) -> int:
         parts = [(f"raw_{k}", lambda k=k: raw_echo(k, n)) for k in kinds]
         parts += [(f"raw24_{k}", lambda k=k: raw_echo(k, n, 2, 4)) for k in kinds]
         parts += [("lockstep_inline", lambda: lockstep_ticks(sc, n, args.plant, True)),
-                  ("lockstep_thread", lambda: lockstep_ticks(sc, n, args.plant, False))]
+                  ("lockstep_thread", lambda: lockstep_ticks(sc, n, args.plant, False)),
+                  ("lockstep_stock", lambda: lockstep_ticks(sc, n, args.plant, True, True))]
         if r % 2:
             parts.reverse()
         for name, fn in parts:
@@ -196,7 +207,7 @@ def main(argv: list[str] | None = None) -> int:
         base_mean = min(d[f"raw_{k}.mean"][-1] for k in kinds)
         rounds.add("baseline", base)
         rounds.add("baseline.mean", base_mean)
-        for mode in ("thread", "inline"):
+        for mode in ("thread", "inline", "stock"):
             ls = d[f"lockstep_{mode}"][-1]
             rounds.add(f"ratio_{mode}", ls / base)
             rounds.add(f"ratio_{mode}.mean", d[f"lockstep_{mode}.mean"][-1] / base_mean)
@@ -205,6 +216,7 @@ def main(argv: list[str] | None = None) -> int:
         rounds.add("inline_over_thread", d["lockstep_inline"][-1] / d["lockstep_thread"][-1])
         rounds.add("inline_over_thread.mean",
                    d["lockstep_inline.mean"][-1] / d["lockstep_thread.mean"][-1])
+        rounds.add("fast_over_stock", d["lockstep_inline"][-1] / d["lockstep_stock"][-1])
         print(f"round {r + 1}/{args.rounds} done ({machine_state()})", flush=True)
     print(f"\n{n} samples per figure per round; the median of each round, then best / median "
           f"of the rounds")
@@ -215,23 +227,26 @@ def main(argv: list[str] | None = None) -> int:
                   ("raw24_thread", "raw 2 out + 4 back, thread"),
                   ("raw24_notifier", "raw 2 out + 4 back, notifier"),
                   ("raw24_inline", "raw 2 out + 4 back, inline"),
-                  ("lockstep_thread", "CAN lockstep case 2, per tick, node thread (default)"),
-                  ("lockstep_inline", "CAN lockstep case 2, per tick, inline node"),
+                  ("lockstep_inline", "CAN lockstep case 2, per tick, inline node (default)"),
+                  ("lockstep_thread", "CAN lockstep case 2, per tick, node thread"),
+                  ("lockstep_stock", "CAN lockstep, inline, python-can's own VirtualBus"),
                   ("baseline.mean", "baseline, mean instead of median"),
-                  ("lockstep_thread.mean", "lockstep, node thread, mean per tick"),
-                  ("lockstep_inline.mean", "lockstep, inline node, mean per tick")], "us")
+                  ("lockstep_inline.mean", "lockstep, inline node, mean per tick"),
+                  ("lockstep_thread.mean", "lockstep, node thread, mean per tick")], "us")
     print("(a mean per tick is a run's wall time per tick: it includes the scheduler's "
           "preemptions, which a loop that never sleeps (inline) gets more of on a busy machine)")
     print()
-    rounds.table([("ratio_thread", "lockstep (default) / baseline (aim <= 1.5)"),
-                  ("ratio_thread.mean", "  the same with means"),
-                  ("ratio_thread_vs_raw_thread", "lockstep (default) / raw thread echo"),
-                  ("ratio_thread_vs_raw24", "lockstep (default) / fastest raw 2+4"),
-                  ("ratio_inline", "lockstep (inline) / baseline"),
+    rounds.table([("ratio_inline", "lockstep (default, inline) / baseline (aim <= 1.5)"),
                   ("ratio_inline.mean", "  the same with means"),
-                  ("ratio_inline_vs_raw24", "lockstep (inline) / fastest raw 2+4"),
+                  ("ratio_inline_vs_raw_thread", "lockstep (default) / raw thread echo"),
+                  ("ratio_inline_vs_raw24", "lockstep (default) / fastest raw 2+4"),
+                  ("ratio_thread", "lockstep (node thread) / baseline"),
+                  ("ratio_thread.mean", "  the same with means"),
+                  ("ratio_thread_vs_raw24", "lockstep (node thread) / fastest raw 2+4"),
+                  ("ratio_stock", "lockstep (inline, stock bus) / baseline"),
                   ("inline_over_thread", "lockstep inline / node thread, medians"),
-                  ("inline_over_thread.mean", "lockstep inline / node thread, means")], "x")
+                  ("inline_over_thread.mean", "lockstep inline / node thread, means"),
+                  ("fast_over_stock", "lockstep inline: FastVirtualBus / stock VirtualBus")], "x")
     print(f"frames per lockstep tick (both directions): {median(frames_per_tick):.2f}")
     wall = None
     if args.wall_ticks:

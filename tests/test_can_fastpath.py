@@ -107,7 +107,7 @@ def test_node_on_the_callers_thread_gives_the_same_run_as_its_own_thread(case2):
 
 
 def test_inline_node_is_a_setting_checked_as_a_boolean(tmp_path):
-    assert load_settings().inline_node is False
-    assert load_settings(inline_node=True).inline_node is True
+    assert load_settings().inline_node is True  # the default (docs/can.md)
+    assert load_settings(inline_node=False).inline_node is False
     with pytest.raises(ConfigError, match="link.inline_node: expected true or false, got 1"):
         load_settings(inline_node=1)

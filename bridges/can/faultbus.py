@@ -12,6 +12,7 @@ import can
 from wmr_hil.exceptions import LinkConfigError, LinkInitializationError
 
 from .settings import _ERROR_CLASSES, FORBIDDEN_INTERFACES
+from .vbus import virtual_bus
 
 def describe_error_frame(msg: can.Message) -> str:
     classes = [name for bit, name in _ERROR_CLASSES if msg.arbitration_id & bit]
@@ -164,6 +165,8 @@ def open_bus(interface: str, channel: str, bitrate: int | None = None, **extra: 
     if bitrate and interface not in ("virtual", "socketcan"):
         kw["bitrate"] = bitrate
     try:
+        if interface == "virtual":  # python-can's virtual bus, its send without deepcopy
+            return virtual_bus(channel, **extra)
         return can.Bus(**kw)
     except can.CanInterfaceNotImplementedError as exc:  # a name python-can does not know
         raise LinkConfigError(f"bus.interface: '{interface}' is not a python-can interface here: "

@@ -67,7 +67,7 @@ class CanSettings:
     load_refuse: float = 1.00
     latency_samples: int = 65536
     #: node = "thread" on a virtual bus in lockstep: serve the node on the caller's thread
-    inline_node: bool = False
+    inline_node: bool = True
     heartbeat_hz: float = 10.0
     counts_per_rev: int = 4096
     max_wall_step_s: float = 0.05
