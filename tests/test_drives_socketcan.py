@@ -85,3 +85,23 @@ def test_link_started_process_and_a_drive_that_fails_mid_run(tmp_path, profile, 
         _run(link, 1.0, 0.5)
     assert 99 <= ei.value.result.ticks <= 102
     assert proc.poll() == 0  # terminated cleanly by the link's shutdown
+
+
+@pytest.mark.parametrize("profile", PROFILES)
+def test_a_second_sender_on_vcan0_is_a_bus_fault(tmp_path, profile):
+    """The simulated drives as their own process on vcan0, and a second node (this process)
+    sending a copy of the left drive's feedback with other data from its 100th frame on."""
+    from test_drives_senders import FEEDBACK, Twin
+    cfg = link_config(tmp_path, profile, link={"node": "process", "plant": "reference"})
+    link = CanLink(RobotParams(), InitialState(), DT, **BUS, link_config=cfg, **SLOW)
+    fid, name = FEEDBACK[profile]
+    tw = Twin(BUS, fid, conflicting=True, after=100, same_slot=False)
+    try:
+        with pytest.raises(LinkOperationError) as ei:
+            _run(link, 1.0, 0.5)
+    finally:
+        tw.close()
+    msg = str(ei.value)
+    assert f"can: bus fault: two senders of {name} (id 0x{fid:03X}) on socketcan 'vcan0'" in msg
+    assert "other data than the last" in msg
+    assert not ei.value.result.completed and ei.value.result.ticks < 1000

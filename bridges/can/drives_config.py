@@ -54,8 +54,6 @@ class SimConfig:
 
     misbehave: dict[str, str] = field(default_factory=dict)
     heartbeat_period_ms: int = 50
-    #: wall mode (ODrive): period of the simulated drives' cyclic feedback
-    feedback_period_ms: float = 1.0
     #: the motor shaft's position at power-up / NMT reset, in motor turns: a real drive's
     #: position is wherever its encoder is (CiA 402's int32 0x6064 wraps at 2^31 increments)
     position_start_turns: float = 0.0
@@ -148,19 +146,16 @@ def load_common(sections: dict[str, Any], p: Problems, max_node_id: int = 127,
                  f"the localisation node with pose.source = \"can\"), got {d['odometry_input']!r}")
     pose = PoseConfig(d["source"], d["localisation_node_id"], d["odometry_input"])
     d = take(sections.get("sim"), "sim", {"misbehave": (dict, {}), "heartbeat_period_ms": (int, 50),
-                                          "feedback_period_ms": (float, 1.0),
                                           "position_start_turns": (float, 0.0)}, p)
     for k, v in d["misbehave"].items():
         p.need(f"sim.misbehave.{k}", k in WHEELS, "must name a wheel (left, right)", k)
         p.need(f"sim.misbehave.{k}", isinstance(v, str), "expected a string 'kind' or 'kind@N'", v)
     p.need("sim.heartbeat_period_ms", 1 <= d["heartbeat_period_ms"] <= 65535, "must be 1..65535 ms",
            d["heartbeat_period_ms"])
-    p.need("sim.feedback_period_ms", d["feedback_period_ms"] > 0, "must be > 0", d["feedback_period_ms"])
     p.need("sim.position_start_turns", math.isfinite(d["position_start_turns"])
            and abs(d["position_start_turns"]) <= 1e6, "must be a finite number of motor turns, "
            "|turns| <= 1e6", d["position_start_turns"])
-    sim = SimConfig(dict(d["misbehave"]), d["heartbeat_period_ms"], d["feedback_period_ms"],
-                    d["position_start_turns"])
+    sim = SimConfig(dict(d["misbehave"]), d["heartbeat_period_ms"], d["position_start_turns"])
     return wheels, pose, sim
 
 

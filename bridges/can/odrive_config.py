@@ -27,6 +27,10 @@ class OdriveConfig:
     torque_constant_nm_per_a: float = 0.04
     heartbeat_period_ms: int = 100
     heartbeat_timeout_s: float = 0.5
+    #: the axes' cyclic Get_Encoder_Estimates period (axis.config.can.encoder_rate_ms, set
+    #: on the ODrive; the simulated axes send at it): on the wall clock, more frames than it
+    #: explains are a second sender (profiles/senders.py)
+    encoder_rate_ms: float = 1.0
     state_timeout_s: float = 2.0
 
 
@@ -37,12 +41,13 @@ def load_odrive_config(sections: dict[str, Any], base_dir: Path) -> tuple[Odrive
             "current_limit_a": (float, 60.0), "torque_limit_nm": (float, 10.0),
             "torque_constant_nm_per_a": (float, 0.04),
             "heartbeat_period_ms": (int, 100), "heartbeat_timeout_s": (float, 0.5),
+            "encoder_rate_ms": (float, 1.0),
             "state_timeout_s": (float, 2.0)}
     d = take(sections.get("odrive"), "odrive", spec, p)
     p.need("odrive.firmware", d["firmware"] in FIRMWARES, f"must be one of {', '.join(FIRMWARES)}",
            d["firmware"])
     for k in ("velocity_limit_turns_s", "current_limit_a", "torque_limit_nm", "torque_constant_nm_per_a",
-              "heartbeat_timeout_s",
+              "heartbeat_timeout_s", "encoder_rate_ms",
               "state_timeout_s"):
         p.need(f"odrive.{k}", d[k] > 0, "must be > 0", d[k])
     p.need("odrive.heartbeat_period_ms", d["heartbeat_period_ms"] >= 1, "must be >= 1 ms",

@@ -35,6 +35,7 @@ from wmr_hil.signals import Measurement
 from .. import cia402_objects as co
 from ..cia402_config import Cia402Config, load_cia402_config
 from .realdrive import RealDriveProfile
+from .senders import FeedbackBudget, TWIN_WINDOW
 
 log = logging.getLogger(__name__)
 
@@ -109,6 +110,11 @@ class Cia402Profile(RealDriveProfile):
             kind[0x280 + ids[0]] = kind[0x280 + ids[1]] = _K_POS
         self._kind = kind
         self._wheel_of = {i: k for k, i in enumerate(ids)}
+        tpdos = {0x180 + n: f"TPDO1 of {self._who(k)}" for k, n in enumerate(ids)}
+        if cfg.position:
+            tpdos.update({0x280 + n: f"TPDO2 of {self._who(k)}" for k, n in enumerate(ids)})
+        self._budget = FeedbackBudget(link, tpdos, 2 if self._lockstep else TWIN_WINDOW,
+                                      "one per SYNC sent (transmission type 1)")
         self._sdo_ids = {0x580 + i for i in ids}
         self._rpdo_ids = [0x200 + i for i in ids]
         self._sync_data = b"" if not cfg.sync_counter_overflow else None
@@ -323,6 +329,7 @@ class Cia402Profile(RealDriveProfile):
         self._sync_n = n = self._sync_n + 1
         ov = self.config.sync_counter_overflow
         self._mark_tx()
+        self._budget.grant(self._tx_wall)
         send(can.Message(arbitration_id=0x080, is_extended_id=False, is_rx=False,
                          data=self._sync_data if ov == 0 else bytes([(n - 1) % ov + 1])))
 
@@ -340,6 +347,8 @@ class Cia402Profile(RealDriveProfile):
                     return False
                 if fid != self._pose_th_id:
                     return False
+            elif self._cyclic and k != _K_HB and k != _K_EMCY and not self._budget.admit(fid, data, f.timestamp):
+                return False  # a TPDO no SYNC of ours explains (two senders: counted, judged)
             elif k == _K_TL or k == _K_TR:
                 w = 0 if k == _K_TL else 1
                 sw, vel, tq = decode_tpdo1(data)
@@ -403,6 +412,7 @@ class Cia402Profile(RealDriveProfile):
 
     # -- stop ------------------------------------------------------------------------------
     def _rpdos(self, cw: int) -> None:
+        self._budget.grant(time.time())  # the SYNC below: one more TPDO of each drive
         for rid in self._rpdo_ids:
             self.link._send_quiet(can.Message(arbitration_id=rid, is_extended_id=False, is_rx=False,
                                               data=_RPDO1.pack(cw, 0)))

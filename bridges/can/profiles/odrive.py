@@ -29,6 +29,7 @@ from wmr_hil.signals import Measurement
 from .. import odrive_proto as op
 from ..odrive_config import OdriveConfig, load_odrive_config
 from .realdrive import RealDriveProfile
+from .senders import RATE_MARGIN, FeedbackBudget, TWIN_WINDOW
 
 log = logging.getLogger(__name__)
 
@@ -69,6 +70,14 @@ class OdriveProfile(RealDriveProfile):
         self._got_err = [False, False]
         self.position_turns = [0.0, 0.0]
         self._got_enc = [False, False]
+        enc = {op.frame_id(n, op.GET_ENCODER_ESTIMATES): f"Get_Encoder_Estimates of {self._who(k)}"
+               for k, n in enumerate(ids)}
+        if self._lockstep:  # the simulated axes answer each torque pair once
+            self._budget = FeedbackBudget(link, enc, 2, "one per pair of Set_Input_Torque sent")
+        else:  # the axes' own clock
+            self._budget = FeedbackBudget(
+                link, enc, TWIN_WINDOW, f"the axes' rate (odrive.encoder_rate_ms = "
+                f"{config.encoder_rate_ms} ms, +{RATE_MARGIN - 1:.0%})", 1e3 / config.encoder_rate_ms)
 
     # -- set-up ----------------------------------------------------------------------------
     def make_sim(self, plant_factory: Callable[[], Any], bus: can.BusABC | None = None) -> Any:
@@ -144,6 +153,7 @@ class OdriveProfile(RealDriveProfile):
         send(can.Message(arbitration_id=self._torque_ids[0], is_extended_id=False, is_rx=False,
                          data=op.encode_torque(ml)))
         self._mark_tx()
+        self._budget.grant(self._tx_wall)
         send(can.Message(arbitration_id=self._torque_ids[1], is_extended_id=False, is_rx=False,
                          data=op.encode_torque(mr)))
 
@@ -164,6 +174,8 @@ class OdriveProfile(RealDriveProfile):
             else:
                 kind, k = spec
                 if kind == _K_ENC:
+                    if self._cyclic and not self._budget.admit(fid, data, f.timestamp):
+                        return False  # more than our cycles / the axes' rate explain (two senders)
                     pos, vel = op.decode_encoder_estimates(data)
                     self.position_turns[k] = pos
                     self._q[k] = pos * self._vel_k[k]  # wheel rad (turns x 2 pi x direction / gear)

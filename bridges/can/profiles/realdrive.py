@@ -32,6 +32,7 @@ from ..pose import (
 )
 from ..settings import FAULT_PLANT, PLANT_FAULT_FRAMES
 from .base import DriveProfile
+from .senders import FeedbackBudget
 
 
 class RealDriveProfile(DriveProfile):
@@ -57,6 +58,8 @@ class RealDriveProfile(DriveProfile):
         self.odo_from_position = not self.use_pose and (
             inp == "position" or (inp == "auto" and self.reports_position(config)))
         self._odo: EstimatorOdometry | None = None
+        #: the feedback frames this host's cycles explain (two senders: senders.py); a subclass sets it
+        self._budget: FeedbackBudget | None = None
         #: this cycle's wheel positions (rad, the paper's sense, unwrapped), when used
         self._q: list[float | None] = [None, None]
         self._wl: float | None = None
@@ -156,6 +159,8 @@ class RealDriveProfile(DriveProfile):
                                               "(pose.odometry_input needs it)")
             self._odo = EstimatorOdometry(lk.robot, lk.dt_s, x, y, th, wl, wr, q[0], q[1])
         self._q = [None, None]
+        if self._budget is not None:
+            self._budget.reset()
         # the last pose seen (a simulated bench on its own clock may have stepped already)
         self._last_c = self._pth[1] if self._pth is not None else 0
         self._wl = self._wr = None

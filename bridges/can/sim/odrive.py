@@ -8,7 +8,7 @@ requests of its Get_ messages, and its cyclic Heartbeat.
 Stepping (ODrive has no SYNC): in ``lockstep`` (simulation only, for tests) the bench steps
 the plant once per pair of Set_Input_Torque (one per axis), then both axes send
 Get_Encoder_Estimates and the localisation node the pose; in ``wall`` the axes run on their
-own clock and send Get_Encoder_Estimates cyclically every ``sim.feedback_period_ms``,
+own clock and send Get_Encoder_Estimates cyclically every ``odrive.encoder_rate_ms``,
 stepping the plant by the elapsed time. A new run (the plant reset) begins when an axis
 enters CLOSED_LOOP_CONTROL after the plant has moved.
 
@@ -152,7 +152,7 @@ class SimOdriveAxes:
         self.axes = [SimOdriveAxis(self, cfg.wheels[w], cfg.sim.misbehave.get(w)) for w in WHEELS]
         self.bench.on_reset.append(self._on_reset)
         if mode == "wall":
-            self.bench.add_timer(self._cyclic, cfg.sim.feedback_period_ms / 1000.0)
+            self.bench.add_timer(self._cyclic, cfg.encoder_rate_ms / 1000.0)
 
     def _on_reset(self) -> None:
         for a in self.axes:
@@ -188,7 +188,7 @@ class SimOdriveAxes:
         self._step(self.dt_s)
 
     def _cyclic(self, _now: float) -> float:
-        period = self.cfg.sim.feedback_period_ms / 1000.0
+        period = self.cfg.encoder_rate_ms / 1000.0
         if any(a.state == op.AXIS_CLOSED_LOOP for a in self.axes) and self.bench.m is not None:
             self._step(self.bench.step_h(period))
         return period
