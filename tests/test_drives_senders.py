@@ -37,10 +37,12 @@ class Twin:
     sends each one again, bit for bit (``conflicting=False``: a copy serving the same
     plant) or with other data (a bit of the velocity flipped: another drive).
 
-    ``same_slot``: the copy is stamped one frame time (135 us at 1 Mbit/s) after the
-    original, as a node answering the same SYNC / torque pair, or CAN's own double
-    reception, puts it on the bus; else it is stamped when this thread gets to send it
-    (late, often after the link's next SYNC: a copy that looks like the next answer)."""
+    ``same_slot``: the copy is stamped 1 us after the original, as a node answering the
+    same SYNC / torque pair, or CAN's own double reception, puts it on the bus: before the
+    link can have sent its next SYNC (on a real bus the other answers of the cycle come
+    between; the virtual bus has no frame time, and a lockstep cycle here can take less
+    than one 135-us frame); else it is stamped when this thread gets to send it (late,
+    often after the link's next SYNC: a copy that looks like the next answer)."""
 
     def __init__(self, bus_cfg: dict[str, str], fid: int, conflicting: bool, after: int = 0,
                  times: int | None = None, same_slot: bool = True):
@@ -65,7 +67,7 @@ class Twin:
             if self.conflicting:
                 data[4] ^= 0x01  # cia402: velocity actual's 3rd byte; odrive: Vel_Estimate's lowest
             self.bus.send(can.Message(arbitration_id=self.fid, data=bytes(data), is_extended_id=False,
-                                      timestamp=m.timestamp + 135e-6 if self.same_slot else 0.0))
+                                      timestamp=m.timestamp + 1e-6 if self.same_slot else 0.0))
             self.sent += 1
 
     def close(self) -> None:
