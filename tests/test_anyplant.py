@@ -68,10 +68,12 @@ WHY["circle_half_torque_realistic"] = WHY["case1_realistic"]
 
 #: tolerances against our own FMU. Metrics (RMS and max errors) agree to REL: the plants
 #: differ only in rounding (units, wheel order, integration order; Zephyr also its own RK4
-#: step of 0.25 ms). Detection may move by DETECT_S: in encoder_bias the yaw estimate
-#: settles at 0.05 rad/s, exactly the detection threshold, so rounding decides the tick.
+#: step of 0.25 ms). Detection is the same tick (DETECT_S, half a tick): the threshold
+#: detector has its margin (wmr_hil/metrics.py; encoder_bias's estimate settles at twice
+#: the threshold, where it used to settle *at* it and rounding decided the tick, 2 ms
+#: apart on Zephyr).
 REL = 1e-6
-DETECT_S = 0.005
+DETECT_S = 0.0005
 #: runs whose controller is discontinuous where the trajectory goes: a rounding-level
 #: difference flips a saturation branch and the runs part (pid under a 5 ms delay sits on
 #: its torque limit, +-20 N m, on 13 % of the ticks)

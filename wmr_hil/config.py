@@ -182,8 +182,12 @@ class EvaluationModel(BaseModel):
     model_config = _STRICT
     start_s: NonNeg = 5.0
     end_s: Pos | None = None
+    #: the smallest velocity loss / yaw-rate loss the threshold detector (ideal sensing)
+    #: must catch; it fires at these over detect_margin (wmr_hil/metrics.py)
     detect_dv_mps: Pos = 0.05
     detect_domega_radps: Pos = 0.05
+    #: a fault of exactly those sizes settles at this many times the threshold
+    detect_margin: Annotated[float, Field(ge=1)] = 2.0
     observer_settle_s: NonNeg = 0.05
     #: the scenario is meant to stop the run (e.g. a bus-off): compare expects that
     expect_stop: bool = False

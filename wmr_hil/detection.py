@@ -127,6 +127,17 @@ class Calibration:
                 "pose_run": self.pose_run}
 
 
+def min_detectable_wheel_bias(threshold: float, innovation_var: float,
+                              wheel_radius_m: float, half_track_m: float) -> float:
+    """The smallest wheel-speed bias [rad/s] on one encoder that a single gyro sample
+    flags. A bias b on one wheel moves the encoders' yaw rate by ``r b / (2 R)`` at once,
+    while the nominal filter's fault states stay put (the no-fault hypothesis): the gyro
+    innovation is shifted by that much, its NIS by ``(r b / 2R)^2 / S``, over the threshold
+    when ``|b| > (2 R / r) sqrt(threshold S)``. A bias k times this gives a NIS k^2 times
+    the threshold (plus noise): the margin of a given bias, by construction."""
+    return (2.0 * half_track_m / wheel_radius_m) * math.sqrt(threshold * innovation_var)
+
+
 def calibrate(spec: Any, sensors: Any, control_rate_hz: float) -> Calibration:
     """Thresholds for an estimator spec and a sensor model (ideal: the pose every tick)."""
     ideal = sensors is None or sensors.ideal

@@ -130,6 +130,7 @@ class PoseEstimator:
         # diagnostics, read by the detector and the tests
         self.replaying = False
         self.gyro_nis: float | None = None     # last live gyro update
+        self.gyro_S: float | None = None       # its innovation variance (nominal mode)
         self.pose_nis: float | None = None     # last pose fused (or rejected) this tick
         self.pose_rejected = False
         self.n_pose = self.n_gyro = self.n_rejected = self.n_too_old = 0
@@ -297,6 +298,8 @@ class PoseEstimator:
         if live:
             self.n_gyro += 1
             self.gyro_nis = nu * nu / S
+            if not self.fault_mode:
+                self.gyro_S = S
 
     def _fuse_pose(self, zx: float, zy: float, zt: float) -> float | None:
         """Pose update at the current (rewound) time; returns the NIS, or None if the

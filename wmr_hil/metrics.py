@@ -16,19 +16,28 @@ class MetricsAccumulator:
       ``[eval_start_s, eval_end_s]``;
     - ``rmse_position_after_fault_m`` from the fault onset to the end (None without fault);
     - observer: detection is the first tick at or after the onset where
-      ``|dv_hat| > detect_dv_mps`` or ``|domega_hat| > detect_domega_radps``; the estimation
-      RMS errors are taken from ``onset + observer_settle_s`` to the end, next to the RMS of
-      the injected faults themselves over the same span.
+      ``|dv_hat| > detect_dv_mps / margin`` or ``|domega_hat| > detect_domega_radps /
+      margin``; the estimation RMS errors are taken from ``onset + observer_settle_s`` to the
+      end, next to the RMS of the injected faults themselves over the same span.
+
+    ``detect_dv_mps``, ``detect_domega_radps`` are the smallest losses the detector must
+    catch; the observer's estimate of a constant fault converges to the fault itself (its
+    discretisation is exact for one), so a threshold *equal* to them leaves a fault of
+    exactly that size to rounding (the 0.5 rad/s encoder bias is Δω = r b / 2R = 0.05 rad/s
+    exactly). With ``margin`` m such a fault settles at m times the threshold, and the
+    first-order observer (gain k_FO) crosses it ln(m / (m - 1)) / k_FO after the onset
+    (3.5 ms for m = 2, k_FO = 200/s). On ideal sensing the fault-free estimates stay below
+    4e-7, and 1e-4 under the catalogue's non-velocity faults (docs/faults.md).
     """
 
     def __init__(self, eval_start_s: float, eval_end_s: float, fault_onset_s: float | None,
                  detect_dv_mps: float = 0.05, detect_domega_radps: float = 0.05,
-                 observer_settle_s: float = 0.05):
+                 observer_settle_s: float = 0.05, margin: float = 2.0):
         self.t0, self.t1 = eval_start_s, eval_end_s
         self.onset = fault_onset_s
         self._onset = math.inf if fault_onset_s is None else fault_onset_s
         self._score_from = self._onset + observer_settle_s
-        self.thr_v, self.thr_w = detect_dv_mps, detect_domega_radps
+        self.thr_v, self.thr_w = detect_dv_mps / margin, detect_domega_radps / margin
         self.settle = observer_settle_s
         # running sums (plain floats: this is on the control tick)
         self.n = 0

@@ -26,7 +26,8 @@ from .stopping import StopSignals
 def build_metrics(sc: Scenario) -> MetricsAccumulator:
     ev = sc.model.evaluation
     return MetricsAccumulator(sc.eval_start_s, sc.eval_end_s, sc.fault_onset_s,
-                              ev.detect_dv_mps, ev.detect_domega_radps, ev.observer_settle_s)
+                              ev.detect_dv_mps, ev.detect_domega_radps, ev.observer_settle_s,
+                              ev.detect_margin)
 
 
 def run_scenario(sc: Scenario, controller: str = "ftc", plant: str = "reference",

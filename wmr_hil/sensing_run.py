@@ -7,7 +7,8 @@ from dataclasses import asdict
 from typing import Any
 
 from .controllers import Controller, ControllerSpec
-from .detection import detection_report, fault_windows, tail_report
+from .detection import (detection_report, fault_windows, min_detectable_wheel_bias,
+                        tail_report)
 from .exceptions import ConfigError, LinkConfigError
 from .fused import FusedController, make_fused
 from .oracle import TruthHandle
@@ -123,6 +124,10 @@ def detection_result(sc: Any, ctrl: Any, res: Any) -> None:
         obs["estimator_counts"] = {"poses": est.n_pose, "gyro": est.n_gyro,
                                    "poses_rejected": est.n_rejected,
                                    "poses_too_old": est.n_too_old}
+        gyro_thr = det.cal.threshold.get("gyro")
+        obs["encoder_bias_detectable_radps"] = (
+            min_detectable_wheel_bias(gyro_thr, est.gyro_S, est.r, est.R)
+            if gyro_thr is not None and est.gyro_S is not None else None)
     else:
         obs["detector"] = "threshold"
     if obs.get("fault_detection_time_s") is not None:
