@@ -444,6 +444,30 @@ class PoseEstimator:
         self.P, self._phi, self._atw, self._T = saved
         return P
 
+    def pose_variances(self) -> tuple[float, float, float]:
+        """Var x, var y, var theta at the current time: the pose diagonal of
+        :meth:`covariance`, from the sparse rows of the accumulated transition (x and y:
+        1 at themselves and theta, dv, dw, a; theta: 1 and dw), the filter unchanged."""
+        P = self.P
+        xt, xv, xw, xa, yt, yv, yw, ya = self._phi
+        tw, T, q = self._atw, self._T, self.q
+        P22, P23, P24, P26 = P[16], P[17], P[18], P[20]
+        P33, P34, P36, P44, P46, P66 = P[24], P[25], P[27], P[32], P[34], P[48]
+        common_x = (xt * xt * P22 + xv * xv * P33 + xw * xw * P44 + xa * xa * P66
+                    + 2.0 * (xt * xv * P23 + xt * xw * P24 + xt * xa * P26 + xv * xw * P34
+                             + xv * xa * P36 + xw * xa * P46))
+        vx = P[0] + 2.0 * (xt * P[2] + xv * P[3] + xw * P[4] + xa * P[6]) + common_x
+        common_y = (yt * yt * P22 + yv * yv * P33 + yw * yw * P44 + ya * ya * P66
+                    + 2.0 * (yt * yv * P23 + yt * yw * P24 + yt * ya * P26 + yv * yw * P34
+                             + yv * ya * P36 + yw * ya * P46))
+        vy = P[8] + 2.0 * (yt * P[9] + yv * P[10] + yw * P[11] + ya * P[13]) + common_y
+        vt = P22 + 2.0 * tw * P24 + tw * tw * P44
+        if T > 0.0:
+            vx += q[IX] * T
+            vy += q[IY] * T
+            vt += q[IT] * T
+        return vx, vy, vt
+
     def state(self) -> tuple[float, ...]:
         return (self.x, self.y, self.th, self.dv, self.dw, self.b, self.a)
 

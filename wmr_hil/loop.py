@@ -31,7 +31,7 @@ from .controllers import Controller
 from .exceptions import LinkTimeoutError, PlantError, RunStopped
 from .link import Link
 from .metrics import MetricsAccumulator
-from .recording import COLUMNS, Recorder
+from .recording import COLUMNS, Recorder, estimate_columns
 from .faults import FaultLayer, FaultSpec
 from .schedule import Schedule
 from .stopping import StopSignals
@@ -146,6 +146,7 @@ def run_loop(link: Link, controller: Controller, faults: Any, dt_s: float,
     injected = layer.injected
     begin_tick = layer.begin_tick
     inner = controller.inner
+    estimates = estimate_columns(controller) if recorder is not None else None
     watchdog_ns = int(watchdog_timeout_s * 1e9)
     lateness = array("q")
     compute = array("q")
@@ -222,6 +223,7 @@ def run_loop(link: Link, controller: Controller, faults: Any, dt_s: float,
                         mt.x_m, mt.y_m, mt.theta_rad, mt.v_mps, mt.omega_radps,
                         injected.get("delta_mass_kg", 0.0), injected.get("delta_inertia_kgm2", 0.0),
                         injected.get("v_loss_frac", 0.0), injected.get("omega_loss_frac", 0.0),
+                        *estimates(),
                     ))
                 m = layer.deliver(ta, tb, dt)
                 chk = m.x_m + m.y_m + m.theta_rad + m.v_mps + m.omega_radps

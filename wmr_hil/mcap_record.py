@@ -12,7 +12,8 @@ CSV's rows (``tests/test_mcap.py`` reads one back with the mcap reader):
 - ``/pose/true``: what the plant did (``*_true_*``);
 - ``/commands``: the outer loop's v, omega commands and the inner loop's references;
 - ``/torques``: torques commanded and applied (after actuator and bus faults);
-- ``/estimates``: the observer's fault estimates, the i-PID's F_hat, the Lyapunov function;
+- ``/estimates``: the observer's fault estimates, the i-PID's F_hat, the Lyapunov function,
+  the pose the controller acted on (the state estimator's) and its variances;
 - ``/faults``: the faults injected (true Delta_v, Delta_omega; the plant channels);
 - ``/timing``: ``t_s`` and ``wall_s``, the monotonic wall time since the recording opened;
 - ``/other``: any column not listed above (none today).
@@ -41,7 +42,8 @@ CHANNELS: dict[str, tuple[str, ...]] = {
     "/commands": ("v_cmd_mps", "omega_cmd_radps", "v_ref_mps", "omega_ref_radps"),
     "/torques": ("tau_left_nm", "tau_right_nm", "tau_left_applied_nm", "tau_right_applied_nm"),
     "/estimates": ("dv_hat_mps", "domega_hat_radps", "F_hat_v_mps2", "F_hat_omega_radps2",
-                   "lyapunov"),
+                   "lyapunov", "x_hat_m", "y_hat_m", "theta_hat_rad", "var_x_hat_m2",
+                   "var_y_hat_m2", "var_theta_hat_rad2"),
     "/faults": ("dv_true_mps", "domega_true_radps", "delta_mass_kg", "delta_inertia_kgm2",
                 "v_loss_frac", "omega_loss_frac"),
 }
@@ -50,7 +52,7 @@ OTHER = "/other"
 _DESCRIPTION = {
     "/reference": "reference trajectory sample", "/pose/measured": "pose and wheel speeds as the controller received them",
     "/pose/true": "pose and velocities the plant really had", "/commands": "outer-loop commands, inner-loop references",
-    "/torques": "wheel torques commanded and applied", "/estimates": "fault estimates, F_hat, Lyapunov function",
+    "/torques": "wheel torques commanded and applied", "/estimates": "fault estimates, F_hat, Lyapunov function, estimated pose and its variances",
     "/faults": "faults injected", TIMING: "row time and wall time", OTHER: "further recording columns",
 }
 

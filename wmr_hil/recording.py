@@ -47,7 +47,29 @@ COLUMNS: tuple[str, ...] = (
     "x_true_m", "y_true_m", "theta_true_rad", "v_true_mps", "omega_true_radps",
     # plant-side channels as injected
     "delta_mass_kg", "delta_inertia_kgm2", "v_loss_frac", "omega_loss_frac",
+    # the pose the controller acted on: the state estimator's, with its variances (now,
+    # propagated); without an estimator the measured (or dead-reckoned) pose, variance 0
+    "x_hat_m", "y_hat_m", "theta_hat_rad", "var_x_hat_m2", "var_y_hat_m2", "var_theta_hat_rad2",
 )
+
+
+def estimate_columns(controller: Any) -> Any:
+    """A function giving the recording's estimate columns for ``controller`` after its
+    tick: the state estimator's pose and variances (fused controllers), else the pose the
+    controller used (measured, or dead-reckoned over stale samples) with variance 0."""
+    est = getattr(controller, "est", None)
+    if est is not None:
+        def fused() -> tuple[float, ...]:
+            return (controller.x_est, controller.y_est, controller.th_est,
+                    *est.pose_variances())
+        return fused
+    if hasattr(controller, "x_est"):  # a fused controller without one (the ideal oracle)
+        return lambda: (controller.x_est, controller.y_est, controller.th_est, 0.0, 0.0, 0.0)
+
+    def measured() -> tuple[float, ...]:
+        pose = controller._pose  # the controller's pose in use (wmr_hil/controllers.py)
+        return (*pose, 0.0, 0.0, 0.0) if pose is not None else (0.0,) * 6
+    return measured
 
 
 def _jsonable(obj: Any) -> Any:
