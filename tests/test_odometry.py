@@ -178,3 +178,16 @@ def test_a_bad_simulated_start_position_is_named(tmp_path):
     f = link_config(tmp_path, "cia402", sim={"position_start_turns": "far"})
     with pytest.raises(ConfigError, match="sim.position_start_turns"):
         load_settings(f)
+
+
+@pytest.mark.parametrize("profile, sections, want", [
+    ("odrive", {}, "from the drives' positions (pose.odometry_input = auto)"),
+    ("cia402", {}, "from the drives' velocities (pose.odometry_input = auto)"),
+    ("cia402", {"cia402": {"position": True}}, "from the drives' positions (pose.odometry_input = auto)"),
+])
+def test_validate_states_what_odometry_will_integrate(tmp_path, profile, sections, want):
+    from conftest import run_cli
+    f = link_config(tmp_path, profile, pose={"source": "odometry"}, **sections)
+    code, out, err = run_cli("validate", str(f))
+    assert code == 0, err
+    assert f"pose from odometry on the state estimator, {want}" in out, out

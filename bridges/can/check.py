@@ -29,8 +29,14 @@ def check_link_config(path: str | Path) -> dict[str, Any]:
     if cfg is not None:  # a real-drive profile: its wheels and its pose source
         wheels = ", ".join(f"{w.name} node {w.node_id} (direction {w.direction:+d}, gear {w.gear_ratio:g})"
                            for w in cfg.wheels.values())
-        pose = (f"pose from localisation node {cfg.pose.localisation_node_id}" if cfg.pose.source == "can"
-                else "pose from odometry")
+        if cfg.pose.source == "can":
+            pose = f"pose from localisation node {cfg.pose.localisation_node_id}"
+        else:
+            from .profiles import profile_class
+            inp = profile_class(s.profile).resolve_odometry_input(cfg)
+            plural = {"position": "positions", "velocity": "velocities"}[inp]
+            pose = (f"pose from odometry on the state estimator, from the drives' {plural} "
+                    f"(pose.odometry_input = {cfg.pose.odometry_input})")
         lines = [f"{head}, {wheels}; {pose}"]
     else:
         lines = [f"{head}, drive node {s.drive_node_id}, localisation node {s.localisation_node_id}"]

@@ -380,7 +380,8 @@ class Cia402Profile(RealDriveProfile):
             return False
         return self._try_complete(f)
 
-    def reports_position(self, config: Any) -> bool:
+    @staticmethod
+    def reports_position(config: Any) -> bool:
         return bool(config.position)  # 0x6064 in TPDO2, on SYNC
 
     def _left_enabled(self, w: int, sw: int) -> None:

@@ -196,7 +196,8 @@ class OdriveProfile(RealDriveProfile):
             return False
         return self._try_complete(f)
 
-    def reports_position(self, config: Any) -> bool:
+    @staticmethod
+    def reports_position(config: Any) -> bool:
         return True  # Pos_Estimate in every Get_Encoder_Estimates
 
     def _on_heartbeat(self, k: int, err: int, state: int, ts: float) -> None:

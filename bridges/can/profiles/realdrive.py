@@ -53,10 +53,8 @@ class RealDriveProfile(DriveProfile):
             self._pf_ids = {"PlantFaultMass": loc["PlantFaultMass"], "PlantFaultLoss": loc["PlantFaultLoss"]}
         else:
             self._pose_xy_id = self._pose_th_id = self._loc_hb_id = -1
-        inp = config.pose.odometry_input
         #: odometry from the wheel positions (where the drives report them), else velocities
-        self.odo_from_position = not self.use_pose and (
-            inp == "position" or (inp == "auto" and self.reports_position(config)))
+        self.odo_from_position = self.resolve_odometry_input(config) == "position"
         self._odo: EstimatorOdometry | None = None
         #: the feedback frames this host's cycles explain (two senders: senders.py); a subclass sets it
         self._budget: FeedbackBudget | None = None
@@ -84,9 +82,22 @@ class RealDriveProfile(DriveProfile):
         self._hb_timeout_s = heartbeat_timeout_s
         self._hb_timeout_ns = int(heartbeat_timeout_s * 1e9)
 
-    def reports_position(self, config: Any) -> bool:
+    @staticmethod
+    def reports_position(config: Any) -> bool:
         """Whether the drives report their position every cycle (a subclass says)."""
         return False
+
+    @classmethod
+    def resolve_odometry_input(cls, config: Any) -> str | None:
+        """What ``pose.source = "odometry"`` integrates with this config: ``position`` or
+        ``velocity`` (``auto``: the positions where every cycle reports them); None with the
+        pose from the bus."""
+        if config.pose.source != "odometry":
+            return None
+        inp = config.pose.odometry_input
+        if inp == "auto":
+            return "position" if cls.reports_position(config) else "velocity"
+        return inp
 
     @property
     def odometry_input(self) -> str | None:
