@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Callable, NamedTuple
 
 
 class RefSample(NamedTuple):
@@ -26,6 +26,9 @@ class RefSample(NamedTuple):
     omega_dot_radps2: float
 
 
+_new = tuple.__new__  # a RefSample from a tuple, without its Python-level __new__
+
+
 class Trajectory:
     """Base: subclasses give ``kin(t) -> (x, y, x', y', x'', y'', x''', y''')``."""
 
@@ -36,6 +39,11 @@ class Trajectory:
         """Heading of the velocity. Wrapped to (-pi, pi] here; every consumer takes
         sin/cos of it or wraps its differences, so the branch does not matter."""
         return math.atan2(yd, xd)
+
+    def sampler(self) -> Callable[[float], RefSample]:
+        """``sample`` as one callable for the tick's path (a subclass may resolve its
+        constants once); the same values to the bit."""
+        return self.sample
 
     def sample(self, t: float) -> RefSample:
         x, y, xd, yd, xdd, ydd, xddd, yddd = self.kin(t)
@@ -89,6 +97,28 @@ class Circle(Trajectory):
         return RefSample(self.center_x_m + a * c, self.center_y_m + a * s,
                          ph + sign * 0.5 * math.pi, -aw * s, aw * c, -aw * w * c, -aw * w * s,
                          abs(aw), w, 0.0)
+
+    def sampler(self) -> Callable[[float], RefSample]:
+        """:meth:`sample` with the circle's constants resolved once (the same products,
+        in the same association, so the same floats)."""
+        a, w = self.radius_m, self.rate_radps
+        aw = a * w
+        if aw == 0.0:
+            return self.sample  # raises at the first tick, as sample does
+        ph0, cx, cy = self.phase_rad, self.center_x_m, self.center_y_m
+        half = (1.0 if w > 0 else -1.0) * 0.5 * math.pi
+        naw = -aw
+        naww = naw * w
+        ab = abs(aw)
+        cos, sin, new = math.cos, math.sin, _new
+
+        def sample(t: float) -> RefSample:
+            ph = w * t + ph0
+            c = cos(ph)
+            s = sin(ph)
+            return new(RefSample, (cx + a * c, cy + a * s, ph + half, naw * s, aw * c,
+                                   naww * c, naww * s, ab, w, 0.0))
+        return sample
 
 
 @dataclass(frozen=True)
