@@ -2,7 +2,10 @@
 
 - ``Controller.update`` (the outer law, observer, inner loop and F estimator written out
   flat on locals, the circle's reference from ``Circle.sampler``) against
-  ``Controller.update_composed`` (the same parts called one by one, ``traj.sample``).
+  ``Controller.update_composed`` (the same parts called one by one, ``traj.sample``);
+- the FMU link's ``exchange`` (unprototyped ctypes calls on arguments converted once, the
+  identity mapping's measurement from one unpack) against ``exchange_prototyped`` (the
+  prototyped calls, the measurement built field by field).
 
 Whole case 1 and case 2 runs for pid, ipid and ftc, on the reference plant and on the FMU
 (FMI 2.0 and 3.0): every tick's measurement, reference and controller state, and every
@@ -16,6 +19,7 @@ import random
 
 import pytest
 
+from wmr_hil.bridges.fmu.exchange import FmuExchange
 from wmr_hil.controllers import Controller
 from wmr_hil.runner import run_scenario
 from wmr_hil.signals import Measurement
@@ -68,9 +72,11 @@ PLANTS = [("reference", None), ("fmu", {"plant_config": "wmr_plant_fmi2"}),
 def test_fast_tick_equals_plain_tick(request, monkeypatch, case, controller, plant, opts):
     sc = request.getfixturevalue(case)
     assert Controller.update is not Controller.update_composed
+    assert FmuExchange.exchange is not FmuExchange.exchange_prototyped
     fast = _run(sc, controller, plant, opts)
     with monkeypatch.context() as mp:
         mp.setattr(Controller, "update", Controller.update_composed)
+        mp.setattr(FmuExchange, "exchange", FmuExchange.exchange_prototyped)
         plain = _run(sc, controller, plant, opts)
     _assert_same(fast, plain)
 
@@ -129,3 +135,53 @@ def test_circle_sampler_equals_sample():
             assert s(t) == traj.sample(t) and type(s(t)) is type(traj.sample(t))
     with pytest.raises(ValueError, match="reference speed is zero"):
         Circle(radius_m=0.0).sampler()(0.0)
+
+
+def _exchange_trace(cfg, initial, channels, n=1500, dt=1e-3, prototyped=False):
+    from wmr_hil.bridges.fmu import FmuLink
+    from wmr_hil.params import RobotParams
+    schedule = {200: ("v_loss_frac", 0.25), 400: ("omega_loss_frac", 0.3), 600: ("delta_mass_kg", 3.0),
+                650: ("delta_inertia_kgm2", -0.5), 900: ("v_loss_frac", 0.0)}
+    with FmuLink(RobotParams(), initial, cfg) as link:
+        ex = link.exchange_prototyped if prototyped else link.exchange
+        rows = [tuple(link.start())]
+        for k in range(n):
+            if k in schedule and schedule[k][0] in channels:
+                link.set_plant_input(*schedule[k])
+            t = k * dt
+            m = ex(3.0 * math.sin(2.0 * t) + 1.0, 2.0 * math.cos(3.0 * t) - 0.5 * (t > 0.7), dt)
+            assert type(m) is Measurement
+            rows.append(tuple(m))
+    return rows
+
+
+@pytest.mark.parametrize("version", ["2.0", "3.0"])
+@pytest.mark.parametrize("step", [None, 0.0005, 0.00025])
+def test_fast_exchange_equals_prototyped_exchange(version, step):
+    """The identity mapping, one or several doSteps per exchange, channels changing."""
+    import tomllib
+
+    from wmr_hil.params import InitialState
+    from wmr_hil.resources import config_path
+    data = tomllib.loads(config_path("plants", f"wmr_plant_fmi{version[0]}.toml").read_text())
+    if step is not None:
+        data["fmu"]["communication_step_s"] = step
+    init = InitialState(x_m=0.4, y_m=-0.2, theta_rad=0.3, v_mps=0.1, omega_radps=-0.05)
+    chans = {"v_loss_frac", "omega_loss_frac", "delta_mass_kg", "delta_inertia_kgm2"}
+    fast = _exchange_trace(data, init, chans)
+    assert fast == _exchange_trace(data, init, chans, prototyped=True)
+    assert fast[-1][1] != fast[0][1]  # it moved
+
+
+def test_fast_exchange_equals_prototyped_on_a_third_party_mapping(monkeypatch):
+    """Scaled, reordered outputs (mm, deg, rpm), wheel speeds swapped: through _read."""
+    from pathlib import Path
+
+    from wmr_hil.fmubuild import cached_fmu
+    from wmr_hil.params import InitialState
+    third = Path(__file__).resolve().parent / "fmu_thirdparty"
+    monkeypatch.setenv("WMR_HIL_ACME_FMU", str(cached_fmu(third, "3.0")))
+    init = InitialState(x_m=0.4, y_m=-0.2, theta_rad=0.3)
+    chans = {"delta_mass_kg", "delta_inertia_kgm2"}
+    fast = _exchange_trace(third / "thirdparty.toml", init, chans)
+    assert fast == _exchange_trace(third / "thirdparty.toml", init, chans, prototyped=True)

@@ -69,3 +69,20 @@ def bind_functions(dll, fmi_version: str):
         f.restype = ctypes.c_int
         fns.append(f)
     return tuple(fns), names
+
+
+def bind_fast(dll, fmi_version: str):
+    """The same three functions without argument prototypes, for the exchange: the caller
+    passes ctypes objects of the exact C types (``c_void_p`` instance, ``c_size_t``,
+    ``c_double``, arrays, pointers), built once, so a call converts nothing. Measured:
+    about half the cost of a prototyped call (ctypes runs ``from_param`` for each
+    argument of a prototype on every call)."""
+    names = (("fmi2SetReal", "fmi2GetReal", "fmi2DoStep") if fmi_version == "2.0"
+             else ("fmi3SetFloat64", "fmi3GetFloat64", "fmi3DoStep"))
+    fns = []
+    for n in names:
+        f = dll[n]  # a new function object each time
+        f.argtypes = None
+        f.restype = ctypes.c_int
+        fns.append(f)
+    return tuple(fns)

@@ -9,6 +9,10 @@ from typing import Any
 from wmr_hil.exceptions import LinkOperationError, PlantError
 from wmr_hil.signals import Measurement
 
+_new = tuple.__new__  # a Measurement from a tuple, without its Python-level __new__
+_isfinite = math.isfinite
+_sum = sum
+
 
 class FmuExchange:
     """Mixin of :class:`~.link.FmuLink`: everything a running link does per tick."""
@@ -71,9 +75,80 @@ class FmuExchange:
                     f"{step!r} ({self.mapping.source})", t_s=self._t)
             plan = (dt_s, k, step)
         self._dt_plan = plan
+        self._c_h.value = plan[2]
         return plan
 
     def exchange(self, tau_left_nm: float, tau_right_nm: float, dt_s: float) -> Measurement:
+        if not self._running:
+            raise LinkOperationError("fmu link: exchange() before start() or after a failure", t_s=self._t)
+        a, b, c, d = self._ucoef
+        comp = self._c_comp
+        fset, fget, step = self._fast
+        fmi2 = self._fmi2
+        if self._dirty:  # channels changed since the last exchange: send all inputs at once
+            self._dirty = False
+            xb = self._x_buf
+            xb[0] = a * tau_left_nm + b
+            xb[1] = c * tau_right_nm + d
+            st = fset(comp, self._x_vr, self._c_nx, xb) if fmi2 else \
+                fset(comp, self._x_vr, self._c_nx, xb, self._c_nx)
+        else:
+            ub = self._u_buf
+            ub[0] = a * tau_left_nm + b
+            ub[1] = c * tau_right_nm + d
+            st = fset(comp, self._u_vr, self._c_two, ub) if fmi2 else \
+                fset(comp, self._u_vr, self._c_two, ub, self._c_two)
+        t = self._t
+        if st > 1:
+            self._running = not (st >= 3)
+            err, cause = self._call_error(self._fn_names[0], st, t, PlantError,
+                                          f" (tau_left_nm = {tau_left_nm!r}, tau_right_nm = {tau_right_nm!r})")
+            raise err from cause
+        plan = self._dt_plan
+        if plan[0] != dt_s:
+            plan = self._plan(dt_s)
+        n = plan[1]
+        ct, ch, flag = self._c_t, self._c_h, self._c_flag
+        if fmi2 and n == 1:
+            ct.value = t
+            st = step(comp, ct, ch, flag)
+        else:
+            h = plan[2]
+            extra = () if fmi2 else self._step_extra
+            for i in range(n):
+                ct.value = t + i * h
+                st = step(comp, ct, ch, flag, *extra)
+                if st > 1 or (not fmi2 and self._term.value):
+                    t = t + i * h
+                    break
+        if st > 1:
+            self._running = False
+            err, cause = self._call_error(self._fn_names[2], st, t, PlantError)
+            raise err from cause
+        if not fmi2 and self._term.value:
+            self._running = False
+            raise PlantError(f"FMU '{self.fmu_file.name}': fmi3DoStep asked to terminate the simulation"
+                             + self._fmu_says(), t_s=t)
+        self._t = t = self._t + dt_s
+        if not self._identity:
+            return self._read(t)
+        st = fget(comp, self._y_vr, self._c_ny, self._y_buf) if fmi2 else \
+            fget(comp, self._y_vr, self._c_ny, self._y_buf, self._c_ny)
+        if st > 1:
+            self._running = False
+            err, cause = self._call_error(self._fn_names[1], st, t, PlantError)
+            raise err from cause
+        ytb = self._yt_buf
+        ytb[0] = t
+        m = _new(Measurement, self._yt_unpack(ytb))
+        if not _isfinite(_sum(m)):
+            self._non_finite(t, m._asdict())
+        return m
+
+    def exchange_prototyped(self, tau_left_nm: float, tau_right_nm: float, dt_s: float) -> Measurement:
+        """:meth:`exchange` through the prototyped functions, the measurement built by
+        :meth:`_read`: the plain path, kept as the fast one's specification
+        (tests/test_tick_fastpath.py runs both on whole runs)."""
         if not self._running:
             raise LinkOperationError("fmu link: exchange() before start() or after a failure", t_s=self._t)
         a, b, c, d = self._ucoef

@@ -10,6 +10,7 @@ import ctypes
 import logging
 import math
 import shutil
+import struct
 import tempfile
 from collections import deque
 from pathlib import Path
@@ -23,7 +24,7 @@ from wmr_hil.signals import Measurement
 
 from .archive import check_binary, fmu_description, inspect_fmu, load_slave
 from .check import check_mapping_file
-from .calls import _LOG_SINKS, _fmi2_callbacks, _status_name, bind_functions
+from .calls import _LOG_SINKS, _fmi2_callbacks, _status_name, bind_fast, bind_functions
 from .exchange import FmuExchange
 from .mapping import MEASUREMENT_SIGNALS, LinkSettings, resolve_plant_config
 from .variables import lookup_variables
@@ -110,7 +111,11 @@ class FmuLink(FmuExchange, Link):
                     vrs.append(vr)
                 idx[k] = vrs.index(vr)
         self._y_vr = (vr_t * len(vrs))(*vrs)
-        self._y_buf = (ctypes.c_double * len(vrs))()
+        # the outputs land after a slot for the time, so one unpack of the whole buffer is
+        # the identity mapping's Measurement
+        self._yt_buf = (ctypes.c_double * (1 + len(vrs)))()
+        self._y_buf = (ctypes.c_double * len(vrs)).from_buffer(self._yt_buf, ctypes.sizeof(ctypes.c_double))
+        self._yt_unpack = struct.Struct(f"{1 + len(vrs)}d").unpack_from
         self._ny = len(vrs)
 
         def coef(k):
@@ -143,6 +148,14 @@ class FmuLink(FmuExchange, Link):
         self._last_t = ctypes.c_double()
         self._step_extra = (ctypes.pointer(self._ev), ctypes.pointer(self._term),
                             ctypes.pointer(self._early), ctypes.pointer(self._last_t))
+        # the exchange's calls: unprototyped functions on arguments converted once
+        self._fast = bind_fast(self._slave.dll, self.fmi_version)
+        self._fmi2 = self.fmi_version == "2.0"
+        sz = ctypes.c_size_t
+        self._c_nx, self._c_ny, self._c_two = sz(self._nx), sz(self._ny), sz(2)
+        self._c_t, self._c_h = ctypes.c_double(), ctypes.c_double()
+        self._c_flag = ctypes.c_int(1) if self._fmi2 else ctypes.c_bool(True)
+        self._c_comp = None
 
     # -- logging --------------------------------------------------------------------------
 
@@ -190,6 +203,7 @@ class FmuLink(FmuExchange, Link):
                 else:
                     s.instantiate(logMessage=self._on_log3)
                 self._component = s.component
+                self._c_comp = ctypes.c_void_p(self._component)
             else:
                 s.reset()
         except Exception as exc:
@@ -304,6 +318,8 @@ class FmuLink(FmuExchange, Link):
     def _release(self) -> None:
         s, self._slave = self._slave, None
         self._set_fn = self._get_fn = self._step_fn = None
+        self._fast = None
+        self._c_comp = None
         if s is not None:
             try:
                 if self._component is not None:
