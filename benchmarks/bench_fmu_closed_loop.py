@@ -10,9 +10,12 @@ microseconds per 1 ms step:
   - the closed loop ``wmr_hil.runner.run_scenario(case2, <controller>, plant=fmu)`` for
     ``pid`` and ``ftc``: controller (and observer), fault layer driving the plant channels,
     metrics, isolation, the FMU exchange, as ``wmr-hil compare`` runs it;
+  - the same on the plain paths the fast ones stand in for (``Controller.update_composed``,
+    ``FmuExchange.exchange_prototyped``: the code before them, the same results), so the
+    fast paths' gain is a same-run ratio too;
   - the same with ``--record`` (a CSV row per tick), unless ``--no-record``.
 The ratios (closed loop / fmpy, formed per round) against the aims of issue 14:
-``ftc`` <= 0.8 and ``pid`` <= 0.6.
+``ftc`` <= 0.8 and ``pid`` <= 0.6; and fast / plain paths.
 
 Then, once per FMI version and controller, where the time goes: the same run with each part
 timed from outside (class-level wrappers around ``Controller.update``, the fault layer's
@@ -26,6 +29,7 @@ Bounded: about 5 s per round and FMI version at the defaults (well under two min
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import sys
 import tempfile
@@ -46,9 +50,25 @@ from wmr_hil.runner import run_scenario  # noqa: E402
 PLANT_CONFIG = {"2.0": "wmr_plant_fmi2", "3.0": "wmr_plant_fmi3"}
 
 
-def closed_loop_us(sc, fmi: str, controller: str, steps: int, record: bool) -> float:
+@contextlib.contextmanager
+def plain_paths():
+    """The tick's plain code in place of its fast paths: ``Controller.update_composed``
+    (the parts called one by one) and ``FmuExchange.exchange_prototyped`` (prototyped
+    ctypes calls): the code before the fast paths, same results (tests/test_tick_fastpath.py)."""
+    from wmr_hil.bridges.fmu.exchange import FmuExchange
+    from wmr_hil.controllers import Controller
+    saved = Controller.update, FmuExchange.exchange
+    Controller.update, FmuExchange.exchange = Controller.update_composed, FmuExchange.exchange_prototyped
+    try:
+        yield
+    finally:
+        Controller.update, FmuExchange.exchange = saved
+
+
+def closed_loop_us(sc, fmi: str, controller: str, steps: int, record: bool,
+                   plain: bool = False) -> float:
     opts = {"plant_config": PLANT_CONFIG[fmi]}
-    with tempfile.TemporaryDirectory() as tmp:
+    with tempfile.TemporaryDirectory() as tmp, plain_paths() if plain else contextlib.nullcontext():
         t0 = time.perf_counter()
         res = run_scenario(sc, controller, "fmu", opts, tmp if record else None,
                            duration_s=steps * sc.dt_s)
@@ -175,7 +195,9 @@ def main(argv: list[str] | None = None) -> int:
         closed_loop_us(sc, fmi, "ftc", 2000, False)  # warm-up: the FMU built and loaded
         parts = [("fmpy", lambda: bench_fmpy_openloop(n, fmi)),
                  ("pid", lambda: closed_loop_us(sc, fmi, "pid", n, False)),
-                 ("ftc", lambda: closed_loop_us(sc, fmi, "ftc", n, False))]
+                 ("ftc", lambda: closed_loop_us(sc, fmi, "ftc", n, False)),
+                 ("pid_plain", lambda: closed_loop_us(sc, fmi, "pid", n, False, plain=True)),
+                 ("ftc_plain", lambda: closed_loop_us(sc, fmi, "ftc", n, False, plain=True))]
         if not args.no_record:
             parts += [("pid_rec", lambda: closed_loop_us(sc, fmi, "pid", n, True)),
                       ("ftc_rec", lambda: closed_loop_us(sc, fmi, "ftc", n, True))]
@@ -185,17 +207,25 @@ def main(argv: list[str] | None = None) -> int:
             d = rounds.data
             for name in [p for p, _ in parts if p != "fmpy"]:
                 rounds.add(f"ratio_{name}", d[name][-1] / d["fmpy"][-1])
+            for name in ("pid", "ftc"):
+                rounds.add(f"fast_{name}", d[name][-1] / d[f"{name}_plain"][-1])
         raw = bench_raw_ctypes(n, fmi)
         print(f"\nFMI {fmi}: case 2, {n} steps of 1 ms per run; best / median of "
               f"{args.rounds} rounds ({machine_state()})")
         rows = [("fmpy", "fmpy.simulate_fmu, input table (baseline)"),
                 ("pid", "closed loop pid + FMU"), ("ftc", "closed loop ftc + FMU"),
+                ("pid_plain", "pid + FMU, plain paths (code before)"),
+                ("ftc_plain", "ftc + FMU, plain paths (code before)"),
                 ("pid_rec", "closed loop pid + FMU, recording"),
                 ("ftc_rec", "closed loop ftc + FMU, recording")]
         rounds.table(rows, "us/step")
         print(f"{'raw ctypes exchange (floor)':<44}{raw:>10.2f}")
         rounds.table([("ratio_pid", "pid / fmpy (aim <= 0.6)"),
                       ("ratio_ftc", "ftc / fmpy (aim <= 0.8)"),
+                      ("ratio_pid_plain", "pid plain paths / fmpy"),
+                      ("ratio_ftc_plain", "ftc plain paths / fmpy"),
+                      ("fast_pid", "pid fast / plain paths"),
+                      ("fast_ftc", "ftc fast / plain paths"),
                       ("ratio_pid_rec", "pid recording / fmpy"),
                       ("ratio_ftc_rec", "ftc recording / fmpy")], "x")
         out[fmi] = {"rounds": rounds.data, "raw_ctypes_us": raw, "parts": {}}
