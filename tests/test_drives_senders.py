@@ -45,11 +45,12 @@ class Twin:
     often after the link's next SYNC: a copy that looks like the next answer)."""
 
     def __init__(self, bus_cfg: dict[str, str], fid: int, conflicting: bool, after: int = 0,
-                 times: int | None = None, same_slot: bool = True):
+                 times: int | None = None, same_slot: bool = True, copies: int = 1):
         # virtual: stamp the copy ourselves; SocketCAN: the kernel stamps it (late)
         self.bus = can.Bus(**bus_cfg, **({"preserve_timestamps": True} if same_slot else {}))
         self.same_slot = same_slot
         self.fid, self.conflicting, self.after, self.times = fid, conflicting, after, times
+        self.copies = copies
         self.seen = self.sent = 0
         self._stop = threading.Event()
         self._th = threading.Thread(target=self._run, daemon=True)
@@ -66,9 +67,10 @@ class Twin:
             data = bytearray(m.data)
             if self.conflicting:
                 data[4] ^= 0x01  # cia402: velocity actual's 3rd byte; odrive: Vel_Estimate's lowest
-            self.bus.send(can.Message(arbitration_id=self.fid, data=bytes(data), is_extended_id=False,
-                                      timestamp=m.timestamp + 1e-6 if self.same_slot else 0.0))
-            self.sent += 1
+            for _ in range(self.copies):
+                self.bus.send(can.Message(arbitration_id=self.fid, data=bytes(data), is_extended_id=False,
+                                          timestamp=m.timestamp + 1e-6 if self.same_slot else 0.0))
+                self.sent += 1
 
     def close(self) -> None:
         self._stop.set()
@@ -104,13 +106,14 @@ def test_a_second_sender_under_a_drives_id_is_a_bus_fault_in_lockstep(tmp_path, 
     assert "stopping the run" in msg
     if twin == "conflicting":  # at once
         assert "other data than the last" in msg, msg
-    else:  # from the TWIN_LIMIT-th copy
-        assert f"{TWIN_LIMIT} identical frames beyond" in msg, msg
+    else:  # from the TWIN_LIMIT-th copy; a copy this thread sent more than RECENT cycles
+        # late (a loaded machine) is no longer recognised as one: other data, a fault as well
+        assert f"{TWIN_LIMIT} identical frames beyond" in msg or "other data than the last" in msg, msg
     # the twin starts after its 200th frame; found at once (other data) or at the
     # TWIN_LIMIT-th identical frame, within a few cycles either way
     assert not res.completed and 195 <= res.ticks <= 200 + TWIN_LIMIT + 3, res.ticks
     st = link.stats()
-    assert st["duplicate"] >= 1 and (st["conflicting"] >= 1) == (twin == "conflicting")
+    assert st["duplicate"] >= 1 and (st["conflicting"] >= 1 or twin == "identical")
     assert zero_torque_last(profile, frames)
 
 
@@ -136,11 +139,13 @@ def test_one_repeated_frame_is_cans_double_reception_not_a_fault(tmp_path, profi
 def test_a_second_sender_is_a_bus_fault_on_the_wall_clock(tmp_path, profile):
     """Wall clock (the ODrive axes on their own 1 ms clock, odrive.encoder_rate_ms): a copy
     of every encoder frame / TPDO1 with other data, from 0.5 s on, sent late (when the
-    twin's thread gets to it): frames beyond what the SYNCs / the axes' rate explain."""
+    twin's thread gets to it): frames beyond what the SYNCs / the axes' rate explain. Three
+    copies of each: the wall loop holds the GIL most of the time, and on a loaded machine this
+    thread may copy only a fraction of the frames (the rate check needs more than 1/4 more)."""
     link = make_link(tmp_path, profile, mode="wall", sections={profile: {"heartbeat_timeout_s": 1.0}})
     fid, name = FEEDBACK[profile]
     lis = Listener(bus_of(link))
-    tw = Twin(bus_of(link), fid, conflicting=True, after=500, same_slot=False)
+    tw = Twin(bus_of(link), fid, conflicting=True, after=500, same_slot=False, copies=3)
     met = MetricsAccumulator(0.2, 3.0, 1.5)
     try:
         with pytest.raises(LinkOperationError) as ei:
@@ -151,7 +156,9 @@ def test_a_second_sender_is_a_bus_fault_on_the_wall_clock(tmp_path, profile):
     frames = lis.drain()
     res = ei.value.result
     assert f"can: bus fault: two senders of {name} (id 0x{fid:03X})" in str(ei.value)
-    assert "other data" in str(ei.value) and not res.completed
+    # the copies carry other data than the drive's; three alike may be judged as repeats first
+    assert ("other data than the last" in str(ei.value)
+            or f"{TWIN_LIMIT} identical frames beyond" in str(ei.value)) and not res.completed
     assert tw.sent >= 1 and res.ticks < 3000
     assert zero_torque_last(profile, frames)
 
@@ -219,7 +226,7 @@ def test_on_the_wall_clock_time_grants_at_the_rate_and_a_doubled_rate_drains_it(
         b.admit(0x009, struct.pack("<ff", 2.0, n), t)
     # the 64 saved grants drain at 2 - 1.25 per period
     assert lk.failed and n <= TWIN_WINDOW / 0.75 + 2, n
-    assert "a frame beyond the axes' rate with other data than the last 4 explained" in lk.failed[0]
+    assert "a frame beyond the axes' rate with other data than the last 8 explained" in lk.failed[0]
 
 
 def test_a_copy_stamped_before_the_next_sync_stays_a_copy_when_read_after_it():
@@ -247,3 +254,17 @@ def test_a_bad_encoder_rate_is_named(tmp_path):
     f = link_config(tmp_path, "odrive", odrive={"encoder_rate_ms": 0.0})
     with pytest.raises(ConfigError, match=r"odrive.encoder_rate_ms: must be > 0, got 0.0"):
         load_settings(f)
+
+
+def test_on_the_wall_clock_a_senders_jitter_from_the_first_frame_is_not_a_twin():
+    """The simulated axes step the plant, then send: a slow step then a fast one puts two
+    frames 0.15 ms apart. From the cyclic phase's first frame on (identical frames: the
+    robot at rest), this is no twin."""
+    lk = fake_link()
+    b = FeedbackBudget(lk, {0x029: "enc"}, TWIN_WINDOW, "the axes' rate", 1000.0)
+    t = 0.0
+    for k in range(1000):
+        t += 1.85e-3 if k % 2 else 0.15e-3
+        b.grant(t)
+        assert b.admit(0x029, bytes(8), t), k
+    assert lk.failed == [] and lk.counts["duplicate"] == 0

@@ -38,7 +38,7 @@ from .wmr import TWIN_LIMIT, TWIN_WINDOW
 RATE_MARGIN = 1.25
 #: a surplus equal to one of this many last explained frames of its id is a repeat (a copy
 #: may arrive after the next genuine answer)
-RECENT = 4
+RECENT = 8
 
 
 class FeedbackBudget:
@@ -68,8 +68,10 @@ class FeedbackBudget:
         self.reset()
 
     def reset(self) -> None:
-        """The cyclic phase begins: nothing granted yet (time-based: one frame)."""
-        first = 1.0 if self.rate_hz is not None else 0.0
+        """The cyclic phase begins: nothing granted yet. Time-based: the full ``cap`` (the
+        axes were sending before; a sender's own jitter, a step that took longer, brings
+        two frames closer than the period now and then)."""
+        first = self.cap if self.rate_hz is not None else 0.0
         self._tok = dict.fromkeys(self.names, first)
         self._prev = dict.fromkeys(self.names, first)
         self._grant_ts = float("-inf")
