@@ -241,6 +241,18 @@ def _profiler_enabled() -> bool:
     return bool(dask.config.get("distributed.worker.profile.enabled"))
 
 
+def _loop_intervals() -> dict:
+    import dask
+
+    from wmr_hil.campaign.execute import QUIET_LOOPS
+
+    return {k: dask.config.get(k) for k in QUIET_LOOPS}
+
+
+def _stealing(dask_scheduler) -> bool:
+    return "stealing" in dask_scheduler.extensions
+
+
 @pytest.mark.parametrize("dashboard", [False, True])
 def test_embedded_workers_profile_only_for_the_dashboard(dashboard):
     """The workers' statistical profiler (a thread taking the GIL every 10 ms) feeds only
@@ -252,6 +264,11 @@ def test_embedded_workers_profile_only_for_the_dashboard(dashboard):
     try:
         found = client.run(_profiler_enabled)
         assert list(found.values()) == [dashboard], found
+        # the event loops' wake-ups beside the run: seldom, and no work stealing
+        from wmr_hil.campaign.execute import QUIET_LOOPS
+        assert list(client.run(_loop_intervals).values()) == [QUIET_LOOPS]
+        assert QUIET_LOOPS["distributed.admin.tick.interval"] == "1s"
+        assert client.run_on_scheduler(_stealing) is False
     finally:
         client.close()
         cluster.close()

@@ -106,6 +106,13 @@ def _dashboard(client: Any) -> str | None:
     return link or None
 
 
+#: the embedded cluster's event-loop intervals (dask's defaults in the comments)
+QUIET_LOOPS = {"distributed.admin.tick.interval": "1s",  # 20ms
+               "distributed.worker.memory.monitor-interval": "1s",  # 100ms
+               "distributed.admin.system-monitor.interval": "2s",  # 500ms
+               "distributed.scheduler.work-stealing": False}  # True
+
+
 def _start_cluster(campaign: Any, workers: int | None, scheduler: str | None, dashboard: bool,
                    n_pending: int):
     dask, distributed = _import_dask()
@@ -121,7 +128,13 @@ def _start_cluster(campaign: Any, workers: int | None, scheduler: str | None, da
            # the statistical profiler wakes every 10 ms in each worker to walk the stacks of
            # its threads, taking the GIL from the run; it feeds only the dashboard's profile
            # page, so it runs only when the dashboard is asked for
-           "distributed.worker.profile.enabled": bool(dashboard)}
+           "distributed.worker.profile.enabled": bool(dashboard),
+           # every wake-up of a server's event loop takes the GIL from the run beside it (the
+           # worker's, and the scheduler's in this process, where the rows are written):
+           # the loop-blocked watch (20 ms), the memory monitor (100 ms), the system monitor
+           # (500 ms) and work stealing (100 ms; one run per 1-thread worker at saturation
+           # 1.0 leaves nothing to steal) cost a run 7-24 % of its time (docs/campaigns.md)
+           **QUIET_LOOPS}
     with dask.config.set(cfg):
         # the scheduler's HTTP server always listens on a free loopback port (given no
         # address it would take 8787); the dashboard pages are on it when asked for
