@@ -19,6 +19,7 @@ from wmr_hil.signals import Measurement
 from .faultbus import open_bus
 from .plants import channel_mask
 from .protocol import Protocol
+from .serving import ServesOnThread
 from .settings import (
     CMD_START,
     CMD_STOP,
@@ -36,7 +37,7 @@ from .settings import (
 log = logging.getLogger(__name__)
 
 
-class CanDriveNode:
+class CanDriveNode(ServesOnThread):
     """A simulated two-wheel motor-driver node (and localisation) serving a plant link.
 
     Latches TorqueCmd, honours the plant-fault frames, and on every SYNC steps its plant
@@ -45,6 +46,8 @@ class CanDriveNode:
     feedback frames carrying the SYNC counter. Sends HeartbeatDrive at ``heartbeat_hz``
     and at once after a NodeCommand. Bad frames are counted, never fatal.
     """
+
+    THREAD_NAME = "can-drive-node"
 
     def __init__(self, plant_factory: Callable[[], Link], *, interface: str = "virtual",
                  channel: str = "vcan0", bitrate: int | None = None, drive_node_id: int = 1,
@@ -86,31 +89,6 @@ class CanDriveNode:
                     for n, h in handlers.items()}
         self._enc = {n: (p.frame_id[n], c.encode) for n, c in p.codec.items()}
 
-    # lifecycle
-    def start_thread(self) -> "CanDriveNode":
-        self._thread = threading.Thread(target=self.serve, name="can-drive-node", daemon=True)
-        self._thread.start()
-        return self
-
-    def request_stop(self) -> None:
-        self._stop.set()
-
-    def stop(self, timeout_s: float = 5.0) -> None:
-        """Stop serving (joins the thread), release the plant and the bus. Safe twice."""
-        self._stop.set()
-        if self._thread is not None and self._thread is not threading.current_thread():
-            self._thread.join(timeout_s)
-        self._close()
-
-    def _close(self) -> None:
-        if self._closed:
-            return
-        self._closed = True
-        try:
-            self.plant.shutdown()
-        finally:
-            if self._own_bus:
-                self.bus.shutdown()
 
     def serve(self, duration_s: float | None = None) -> None:
         """Serve until :meth:`request_stop` (or ``duration_s``): the node's main loop."""

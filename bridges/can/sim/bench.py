@@ -30,13 +30,16 @@ from ..pose import (
     encode_pose,
     localisation_ids,
 )
+from ..serving import ServesOnThread
 from ..settings import FAULT_PLANT, NMT_OPERATIONAL
 
 log = logging.getLogger(__name__)
 
 
-class SimBench:
+class SimBench(ServesOnThread):
     """The plant and the bus loop shared by one profile's simulated drives."""
+
+    THREAD_NAME = "can-sim-bench"
 
     def __init__(self, plant_factory: Callable[[], Link], *, interface: str = "virtual",
                  channel: str = "vcan0", bitrate: int | None = None, bus: can.BusABC | None = None,
@@ -74,30 +77,6 @@ class SimBench:
             self.handlers[ids["PlantFaultLoss"]] = self._on_plant_fault
             self.add_timer(self._loc_heartbeat, heartbeat_period_s)
 
-    # -- lifecycle ---------------------------------------------------------------------------
-    def start_thread(self) -> "SimBench":
-        self._thread = threading.Thread(target=self.serve, name="can-sim-bench", daemon=True)
-        self._thread.start()
-        return self
-
-    def request_stop(self) -> None:
-        self._stop.set()
-
-    def stop(self, timeout_s: float = 5.0) -> None:
-        self._stop.set()
-        if self._thread is not None and self._thread is not threading.current_thread():
-            self._thread.join(timeout_s)
-        self._close()
-
-    def _close(self) -> None:
-        if self._closed:
-            return
-        self._closed = True
-        try:
-            self.plant.shutdown()
-        finally:
-            if self._own_bus:
-                self.bus.shutdown()
 
     def add_timer(self, fn: Callable[[float], float | None], period_s: float) -> None:
         """``fn(now)`` runs when due and returns the period until its next run (None: 10 ms)."""
@@ -245,3 +224,28 @@ class SimBench:
 
 
 __all__ = ["SimBench"]
+
+
+class OnBench:
+    """The node interface the link expects, for simulated drives living on a
+    :class:`SimBench` (``self.bench``): its thread, its stop, its plant and counts."""
+
+    def start_thread(self):
+        self.bench.start_thread()
+        return self
+
+    def request_stop(self) -> None:
+        self.bench.request_stop()
+
+    def serve(self, duration_s: float | None = None) -> None:
+        self.bench.serve(duration_s)
+
+    def stop(self) -> None:
+        self.bench.stop()
+
+    @property
+    def plant(self) -> Any:
+        return self.bench.plant
+
+    def stats(self) -> dict[str, int]:
+        return self.bench.stats()

@@ -27,7 +27,7 @@ import canopen
 from .. import cia402_objects as co
 from ..cia402_config import Cia402Config
 from ..drives_config import WHEELS, WheelConfig, parse_misbehaviour
-from .bench import SimBench
+from .bench import OnBench, SimBench
 
 log = logging.getLogger(__name__)
 
@@ -225,7 +225,7 @@ class SimCia402Drive:
         self.bench.send(0x80 + self.id, co.encode_emcy(code, register))
 
 
-class SimCia402Drives:
+class SimCia402Drives(OnBench):
     """The two simulated drives of one bench, and what they share: SYNC and NMT."""
 
     def __init__(self, plant_factory: Callable[[], Any], cfg: Cia402Config, *,
@@ -286,26 +286,8 @@ class SimCia402Drives:
             d.send_tpdos(n)
         b.send_pose(n & 0xFF)  # the localisation node counts SYNCs since the run's start
 
-    # the node interface the link expects
-    def start_thread(self) -> "SimCia402Drives":
-        self.bench.start_thread()
-        return self
-
-    def request_stop(self) -> None:
-        self.bench.request_stop()
-
-    def serve(self, duration_s: float | None = None) -> None:
-        self.bench.serve(duration_s)
-
-    def stop(self) -> None:
-        self.bench.stop()
-
-    @property
-    def plant(self) -> Any:
-        return self.bench.plant
-
     def stats(self) -> dict[str, int]:
-        out = self.bench.stats()
+        out = super().stats()
         out["syncs"] = self.sync_count
         return out
 

@@ -27,7 +27,7 @@ import can
 from .. import odrive_proto as op
 from ..drives_config import WHEELS, WheelConfig, parse_misbehaviour
 from ..odrive_config import OdriveConfig
-from .bench import SimBench
+from .bench import OnBench, SimBench
 
 
 class SimOdriveAxis:
@@ -136,7 +136,7 @@ class SimOdriveAxis:
                 self.hb_silent = True
 
 
-class SimOdriveAxes:
+class SimOdriveAxes(OnBench):
     """The two simulated axes of one bench (the ``odrive`` profile's simulated side)."""
 
     def __init__(self, plant_factory: Callable[[], Any], cfg: OdriveConfig, *,
@@ -193,23 +193,3 @@ class SimOdriveAxes:
             self._step(self.bench.step_h(period))
         return period
 
-    # the node interface the link expects
-    def start_thread(self) -> "SimOdriveAxes":
-        self.bench.start_thread()
-        return self
-
-    def request_stop(self) -> None:
-        self.bench.request_stop()
-
-    def serve(self, duration_s: float | None = None) -> None:
-        self.bench.serve(duration_s)
-
-    def stop(self) -> None:
-        self.bench.stop()
-
-    @property
-    def plant(self) -> Any:
-        return self.bench.plant
-
-    def stats(self) -> dict[str, int]:
-        return self.bench.stats()
