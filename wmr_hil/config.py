@@ -451,7 +451,10 @@ def load_scenario(path: str | Path, robot_path: str | Path | None = None,
 
     The robot and controllers files are, in order: the argument, the scenario's own
     ``robot``/``controllers`` key (relative to the scenario), ``robot.toml`` /
-    ``controllers.toml`` in the scenario's parent folder, the packaged ``configs/``.
+    ``controllers.toml`` in the folder above the scenario's or beside it (the layout of
+    ``configs/``: ``scenarios/`` next to ``robot.toml``), the packaged ``configs/``
+    (:func:`wmr_hil.resources.configs_dir`, through ``importlib.resources``). Nothing is
+    looked up from the repository or the working folder.
     """
     p = Path(path)
     raw = read_toml(p, "scenario")
@@ -508,7 +511,10 @@ def scenario_from_data(raw: dict[str, Any], path: str | Path, robot_path: str | 
             return Path(arg)
         if key is not None:
             return (p.parent / key).resolve()
-        for cand in (p.parent.parent / fname, p.parent / fname, configs_dir() / fname):
+        # the scenario file's own surroundings (a packaged scenario's are the packaged
+        # configs), then the package's configs
+        scenario_dir = p.parent
+        for cand in (scenario_dir.parent / fname, scenario_dir / fname):
             if cand.exists():
                 return cand
         return configs_dir() / fname
