@@ -401,12 +401,23 @@ def test_wall_mode_exchanges_without_blocking(bus_cfg):
         assert st["lost"] == 0 and st["measurements"] >= n + 1
         assert m.v_mps > 0 and len(link.latency_ns) >= n
         # the drive goes silent: feedback turns stale, the age grows (the loop's watchdog)
+        # The answer to the last command may still be unread in the link's socket when
+        # stop() returns (seen on vcan0: queued up to 100 ms before, while stop() joined the
+        # node thread), and the link is already stale then. Wait until nothing has come for
+        # 0.2 s (bounded), then no frame may come at all and the age only grows.
         link._node.stop()
-        seen = link.rx_count
         deadline = time.monotonic() + 5.0
-        while not link.is_stale() and time.monotonic() < deadline:
+        while link.feedback_age_s() < 0.2 and time.monotonic() < deadline:
             link.exchange(0.0, 0.0, DT)
+            time.sleep(0.001)
+        assert link.is_stale()
+        seen, age0 = link.rx_count, link.feedback_age_s()
+        quiet_until = time.monotonic() + 0.1
+        while time.monotonic() < quiet_until:
+            link.exchange(0.0, 0.0, DT)
+            time.sleep(0.001)
         assert link.is_stale() and link.rx_count == seen
+        assert link.feedback_age_s() >= age0 + 0.1
     finally:
         link.shutdown()
 
