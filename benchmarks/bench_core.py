@@ -5,7 +5,7 @@
 Per tick: ``controller.update`` timed with perf_counter_ns around each call over a whole
 case 2 run (40 000 ticks at 1 kHz) on the reference plant; printed beside the baseline of
 the same timer around an empty call, measured in the same run. Whole run: the wall time
-of ``wmr_hil.runner.run_scenario`` (no recording) against the simulated duration.
+of ``wmr_hil.run.runner.run_scenario`` (no recording) against the simulated duration.
 Aims (issue 2): ftc <= 10 us/tick median; case 2 (40 s simulated) < 1 s.
 """
 
@@ -20,10 +20,10 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from wmr_hil.config import load_scenario  # noqa: E402
-from wmr_hil.controllers import Controller  # noqa: E402
-from wmr_hil.plant import ReferencePlantLink  # noqa: E402
-from wmr_hil.runner import run_scenario  # noqa: E402
+from wmr_hil.config.scenario import load_scenario  # noqa: E402
+from wmr_hil.control.controllers import Controller  # noqa: E402
+from wmr_hil.seam.reference import ReferencePlantLink  # noqa: E402
+from wmr_hil.run.runner import run_scenario  # noqa: E402
 
 
 def pct(xs: list[int], q: float) -> float:

@@ -5,7 +5,7 @@ In one run, on one machine state, alternating in rounds so that host stalls fall
 
 1. raw echo (the baseline): python-can ``virtual``, one frame out, a thread blocked in
    ``recv()`` answering each frame at once; round trip median and p99;
-2. each profile (``wmr``, ``cia402``, ``odrive``) in ``wmr_hil.loop.run_realtime`` at 1 kHz
+2. each profile (``wmr``, ``cia402``, ``odrive``) in ``wmr_hil.run.loop.run_realtime`` at 1 kHz
    (wall mode, its simulated drives in a thread serving the reference plant):
    command-to-feedback latency on the bus (the completing frame's timestamp minus the
    cycle's send time), p50 and p99, deadlines missed, cycles lost;
@@ -36,12 +36,12 @@ import can  # noqa: E402
 
 from wmr_hil.bridges.can import CanLink  # noqa: E402
 from wmr_hil.bridges.can.settings import CAN_CONFIG_DIR  # noqa: E402
-from wmr_hil.controllers import Controller, ControllerSpec  # noqa: E402
-from wmr_hil.loop import run_realtime  # noqa: E402
-from wmr_hil.metrics import MetricsAccumulator  # noqa: E402
-from wmr_hil.params import InitialState, RobotParams  # noqa: E402
-from wmr_hil.schedule import Schedule  # noqa: E402
-from wmr_hil.trajectories import Circle  # noqa: E402
+from wmr_hil.control.controllers import Controller, ControllerSpec  # noqa: E402
+from wmr_hil.run.loop import run_realtime  # noqa: E402
+from wmr_hil.control.metrics import MetricsAccumulator  # noqa: E402
+from wmr_hil.control.params import InitialState, RobotParams  # noqa: E402
+from wmr_hil.seam.schedule import Schedule  # noqa: E402
+from wmr_hil.control.trajectories import Circle  # noqa: E402
 
 MAX_TICKS, DT = 30_000, 1e-3
 PROFILES = {"wmr": CAN_CONFIG_DIR / "can.toml", "cia402": CAN_CONFIG_DIR / "cia402.toml",

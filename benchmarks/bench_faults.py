@@ -19,9 +19,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from wmr_hil.faults import FaultLayer, FaultSpec  # noqa: E402
-from wmr_hil.params import InitialState, RobotParams  # noqa: E402
-from wmr_hil.plant import ReferencePlantLink  # noqa: E402
+from wmr_hil.seam.faults import FaultLayer, FaultSpec  # noqa: E402
+from wmr_hil.control.params import InitialState, RobotParams  # noqa: E402
+from wmr_hil.seam.reference import ReferencePlantLink  # noqa: E402
 
 DT = 1e-3
 ROBOT = RobotParams()

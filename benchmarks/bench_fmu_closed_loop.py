@@ -7,7 +7,7 @@ For each FMI version, each round (the order alternates between rounds) measures,
 microseconds per 1 ms step:
   - ``fmpy.simulate_fmu`` driving the same FMU open-loop from an input table of the same
     number of steps (fmpy's own loop: what a plain co-simulation costs; the baseline);
-  - the closed loop ``wmr_hil.runner.run_scenario(case2, <controller>, plant=fmu)`` for
+  - the closed loop ``wmr_hil.run.runner.run_scenario(case2, <controller>, plant=fmu)`` for
     ``pid`` and ``ftc``: controller (and observer), fault layer driving the plant channels,
     metrics, isolation, the FMU exchange, as ``wmr-hil compare`` runs it;
   - the same on the plain paths the fast ones stand in for (``Controller.update_composed``,
@@ -43,9 +43,9 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 from bench_fmu_openloop import bench_fmpy_openloop, bench_raw_ctypes  # noqa: E402
 from benchutil import Rounds, machine_state  # noqa: E402
 
-from wmr_hil.config import load_scenario  # noqa: E402
+from wmr_hil.config.scenario import load_scenario  # noqa: E402
 from wmr_hil.resources import resolve_scenario  # noqa: E402
-from wmr_hil.runner import run_scenario  # noqa: E402
+from wmr_hil.run.runner import run_scenario  # noqa: E402
 
 PLANT_CONFIG = {"2.0": "wmr_plant_fmi2", "3.0": "wmr_plant_fmi3"}
 
@@ -56,7 +56,7 @@ def plain_paths():
     (the parts called one by one) and ``FmuExchange.exchange_prototyped`` (prototyped
     ctypes calls): the code before the fast paths, same results (tests/test_tick_fastpath.py)."""
     from wmr_hil.bridges.fmu.exchange import FmuExchange
-    from wmr_hil.controllers import Controller
+    from wmr_hil.control.controllers import Controller
     saved = Controller.update, FmuExchange.exchange
     Controller.update, FmuExchange.exchange = Controller.update_composed, FmuExchange.exchange_prototyped
     try:
@@ -138,11 +138,11 @@ def breakdown(sc, fmi: str, controller: str, steps: int, record: bool,
     """Each part's own cost per tick in one run with every part wrapped (see the module
     doc); "rest of the loop" is that run's total less the parts and the wrappers."""
     from wmr_hil.bridges.fmu import FmuLink
-    from wmr_hil.controllers import Controller
-    from wmr_hil.faults import FaultLayer
-    from wmr_hil.isolation import Isolator
-    from wmr_hil.metrics import MetricsAccumulator
-    from wmr_hil.recording import Recorder
+    from wmr_hil.control.controllers import Controller
+    from wmr_hil.seam.faults import FaultLayer
+    from wmr_hil.sensing.isolation import Isolator
+    from wmr_hil.control.metrics import MetricsAccumulator
+    from wmr_hil.run.recording import Recorder
     w_in, w_all = wrap
     exch_cls = next(c for c in FmuLink.__mro__ if "exchange" in c.__dict__)
     targets = [(Controller, "update", "controller"), (FaultLayer, "begin_tick", "faults"),

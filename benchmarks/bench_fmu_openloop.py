@@ -17,7 +17,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from wmr_hil.fmubuild import ensure_fmu  # noqa: E402
+from wmr_hil.seam.fmubuild import ensure_fmu  # noqa: E402
 
 DT = 1e-3
 
@@ -120,7 +120,7 @@ def bench_raw_ctypes(n_steps: int = 40000, fmi_version: str = "2.0", repeat: int
 def bench_fmu_link(n_steps: int = 40000, plant_config=None, repeat: int = 3) -> float:
     """µs/step of ``FmuLink.exchange`` (torques in, Measurement out)."""
     from wmr_hil.bridges.fmu import FmuLink
-    from wmr_hil.params import InitialState, RobotParams
+    from wmr_hil.control.params import InitialState, RobotParams
 
     with FmuLink(RobotParams(), InitialState(), plant_config) as link:
         link.start()
@@ -138,8 +138,8 @@ def bench_fmu_link(n_steps: int = 40000, plant_config=None, repeat: int = 3) -> 
 
 def bench_reference_link(n_steps: int = 40000, repeat: int = 3) -> float:
     """µs/step of the pure-Python reference plant link, for scale."""
-    from wmr_hil.params import InitialState, RobotParams
-    from wmr_hil.plant import ReferencePlantLink
+    from wmr_hil.control.params import InitialState, RobotParams
+    from wmr_hil.seam.reference import ReferencePlantLink
 
     link = ReferencePlantLink(RobotParams(), InitialState())
     link.start()

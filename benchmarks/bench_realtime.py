@@ -79,9 +79,9 @@ def c_loop(seconds: float, rate: float, prio: int | None) -> dict:
 
 
 def py_loop(seconds: float, rate: float, prio: int | None, margin_us: float) -> dict:
-    from wmr_hil.clock import WallClock
-    from wmr_hil.config import load_scenario
-    from wmr_hil.runner import run_scenario
+    from wmr_hil.run.clock import WallClock
+    from wmr_hil.config.scenario import load_scenario
+    from wmr_hil.run.runner import run_scenario
     sc = load_scenario(ROOT / "configs/scenarios/case2.toml")
     if abs(rate - 1 / sc.dt_s) > 1e-9:
         raise SystemExit("bench_realtime: --rate must match the scenario's control_rate_hz (1000)")

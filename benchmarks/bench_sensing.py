@@ -28,14 +28,14 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from wmr_hil.config import load_scenario  # noqa: E402
-from wmr_hil.detection import Detector, calibrate  # noqa: E402
-from wmr_hil.estimator import PoseEstimator  # noqa: E402
-from wmr_hil.faults import FaultLayer  # noqa: E402
-from wmr_hil.observer import FaultObserver  # noqa: E402
-from wmr_hil.plant import ReferencePlantLink  # noqa: E402
-from wmr_hil.runner import run_scenario  # noqa: E402
-from wmr_hil.sensing_run import build_controller, sensor_model  # noqa: E402
+from wmr_hil.config.scenario import load_scenario  # noqa: E402
+from wmr_hil.sensing.detection import Detector, calibrate  # noqa: E402
+from wmr_hil.sensing.estimator import PoseEstimator  # noqa: E402
+from wmr_hil.seam.faults import FaultLayer  # noqa: E402
+from wmr_hil.control.observer import FaultObserver  # noqa: E402
+from wmr_hil.seam.reference import ReferencePlantLink  # noqa: E402
+from wmr_hil.run.runner import run_scenario  # noqa: E402
+from wmr_hil.run.sensing import build_controller, sensor_model  # noqa: E402
 
 SCEN = ROOT / "configs" / "scenarios"
 

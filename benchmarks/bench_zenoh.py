@@ -48,13 +48,13 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 from benchutil import Rounds, machine_state, median, pct  # noqa: E402
 
 from wmr_hil.bridges.zenoh import ZenohLink, session_config  # noqa: E402
-from wmr_hil.clock import WallClock  # noqa: E402
-from wmr_hil.config import load_scenario  # noqa: E402
-from wmr_hil.controllers import Controller  # noqa: E402
-from wmr_hil.isolation import Isolator  # noqa: E402
-from wmr_hil.loop import run_lockstep, run_realtime  # noqa: E402
+from wmr_hil.run.clock import WallClock  # noqa: E402
+from wmr_hil.config.scenario import load_scenario  # noqa: E402
+from wmr_hil.control.controllers import Controller  # noqa: E402
+from wmr_hil.sensing.isolation import Isolator  # noqa: E402
+from wmr_hil.run.loop import run_lockstep, run_realtime  # noqa: E402
 from wmr_hil.resources import resolve_scenario  # noqa: E402
-from wmr_hil.runner import build_metrics  # noqa: E402
+from wmr_hil.run.runner import build_metrics  # noqa: E402
 
 DT = 1e-3
 PERIOD_NS = 1_000_000

@@ -10,13 +10,13 @@ SCENARIOS = CONFIGS / "scenarios"
 
 @pytest.fixture(scope="session")
 def case1():
-    from wmr_hil.config import load_scenario
+    from wmr_hil.config.scenario import load_scenario
     return load_scenario(SCENARIOS / "case1.toml")
 
 
 @pytest.fixture(scope="session")
 def case2():
-    from wmr_hil.config import load_scenario
+    from wmr_hil.config.scenario import load_scenario
     return load_scenario(SCENARIOS / "case2.toml")
 
 
@@ -25,7 +25,7 @@ def run_cli(*args: str):
     import contextlib
     import io
 
-    from wmr_hil.cli import main
+    from wmr_hil.cli.main import main
 
     out, err = io.StringIO(), io.StringIO()
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
@@ -39,7 +39,7 @@ def run_cli(*args: str):
 @pytest.fixture(scope="session")
 def case2_runs(case2, tmp_path_factory):
     """pid, ipid and ftc on case 2 (reference plant), recorded."""
-    from wmr_hil.runner import run_scenario
+    from wmr_hil.run.runner import run_scenario
     rec = tmp_path_factory.mktemp("case2_rec")
     runs = {n: run_scenario(case2, n, "reference", record_dir=rec) for n in ("pid", "ipid", "ftc")}
     for r in runs.values():

@@ -14,7 +14,7 @@ import can
 
 from wmr_hil.bridges.can import CanLink
 from wmr_hil.bridges.can.settings import CAN_CONFIG_DIR
-from wmr_hil.params import InitialState, RobotParams
+from wmr_hil.control.params import InitialState, RobotParams
 
 ROBOT, INITIAL, DT = RobotParams(), InitialState(), 1e-3
 PROFILES = ("cia402", "odrive")

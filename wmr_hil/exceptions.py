@@ -1,6 +1,6 @@
 """One exception family. Messages name the field, the value and what was expected.
 
-Exit codes follow the family (``wmr_hil.cli.main``): a :class:`BadInputError` (a config
+Exit codes follow the family (``wmr_hil.cli.main.main``): a :class:`BadInputError` (a config
 value, a file, a flag, an FMU or a bus setting the run cannot accept) exits 2; any other
 :class:`WmrHilError` (the run stopped: a link failure, the watchdog, a signal) exits 1.
 A new kind of refusal joins the first group by subclassing :class:`BadInputError`.

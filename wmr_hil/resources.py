@@ -12,7 +12,7 @@ import os
 from importlib.resources import files
 from pathlib import Path
 
-from .exceptions import ConfigError
+from wmr_hil.exceptions import ConfigError
 
 
 def _dir(package: str) -> Path:

@@ -3,11 +3,11 @@
 Both ends of one protocol (``configs/can/wmr.dbc``, all encoding and decoding through
 cantools), over any python-can interface:
 
-- :class:`CanLink` is the controller end (the :class:`~wmr_hil.link.Link` the loop uses);
+- :class:`CanLink` is the controller end (the :class:`~wmr_hil.seam.link.Link` the loop uses);
 - :class:`CanDriveNode` is the plant end: a simulated motor-driver node that serves a
-  plant link (the plant FMU through :class:`bridges.fmu.FmuLink`, or the pure-Python
+  plant link (the plant FMU through :class:`wmr_hil.bridges.fmu.FmuLink`, or the pure-Python
   reference plant) on the bus, as a thread (``start_thread``) or as its own process
-  (``python -m bridges.can node ...`` / ``wmr-hil bridge can ...``).
+  (``python -m wmr_hil.bridges.can node ...`` / ``wmr-hil bridge can ...``).
 
 One control cycle (both modes; CANopen's cyclic synchronous torque mode does it so)::
 

@@ -1,8 +1,8 @@
-"""``python -m bridges.can node ...`` (repository root) / ``python -m wmr_hil.bridges.can node ...``."""
+"""``python -m wmr_hil.bridges.can node ...`` (repository root) / ``python -m wmr_hil.bridges.can node ...``."""
 
 import sys
 
-from wmr_hil.procs import die_with_parent
+from wmr_hil.run.procs import die_with_parent
 
 die_with_parent()  # started by a link: end with it, in every kill order
 

@@ -1,4 +1,4 @@
-"""The node as its own process: ``wmr-hil bridge can`` and ``python -m bridges.can node``."""
+"""The node as its own process: ``wmr-hil bridge can`` and ``python -m wmr_hil.bridges.can node``."""
 
 from __future__ import annotations
 
@@ -12,8 +12,8 @@ from pathlib import Path
 from typing import Any
 
 from wmr_hil.exceptions import BadInputError, LinkInitializationError, WmrHilError
-from wmr_hil.inputs import number
-from wmr_hil.params import InitialState, RobotParams
+from wmr_hil.config.inputs import number
+from wmr_hil.control.params import InitialState, RobotParams
 
 from .node import CanDriveNode
 from .plants import make_plant_factory
@@ -24,7 +24,7 @@ log = logging.getLogger(__name__)
 
 def node_cli_args(s: CanSettings, robot: RobotParams, initial: InitialState,
                   plant_config: Any = None, rk4_step_s: float = 1e-3) -> list[str]:
-    """The ``bridge can`` / ``python -m bridges.can node`` arguments serving these settings."""
+    """The ``bridge can`` / ``python -m wmr_hil.bridges.can node`` arguments serving these settings."""
     args = ["--interface", s.interface, "--channel", s.channel, "--bitrate", str(s.bitrate),
             "--dbc", s.dbc, "--drive-node-id", str(s.drive_node_id),
             "--localisation-node-id", str(s.localisation_node_id), "--plant", s.plant,
@@ -85,7 +85,7 @@ def node_main(args: argparse.Namespace) -> int:
                       max_wall_step_s=args.max_wall_step_s)
     if s.interface == "virtual":
         log.warning("bridge can: the virtual interface reaches this process only")
-    from wmr_hil.config import initial_from_json, load_robot, robot_from_json
+    from wmr_hil.config.scenario import initial_from_json, load_robot, robot_from_json
     robot = (robot_from_json(args.robot_json) if args.robot_json else
              load_robot(args.robot) if args.robot else RobotParams())
     initial = initial_from_json(args.initial_json)
@@ -111,7 +111,7 @@ def node_main(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m bridges.can")
+    ap = argparse.ArgumentParser(prog="python -m wmr_hil.bridges.can")
     sub = ap.add_subparsers(dest="command", required=True)
     from .simcli import add_sim_arguments, sim_main
     p = sub.add_parser("node", help="serve a simulated two-wheel drive node on a CAN bus")

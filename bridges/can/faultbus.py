@@ -73,7 +73,7 @@ class FaultInjectingBus:
                                          data=bytes(8), timestamp=time.time()))
 
     def set_frame_faults(self, rx: list[Any], tx: list[Any]) -> None:
-        """``rx``/``tx``: the fault layer's per-direction fault states (wmr_hil.faults)."""
+        """``rx``/``tx``: the fault layer's per-direction fault states (wmr_hil.seam.faults)."""
         self._rx_faults, self._tx_faults = rx, tx
 
     def _verdict(self, faults: list[Any], direction: str) -> tuple[str, float]:

@@ -1,9 +1,9 @@
-"""The controller end: :class:`CanLink`, the :class:`~wmr_hil.link.Link` the loop uses.
+"""The controller end: :class:`CanLink`, the :class:`~wmr_hil.seam.link.Link` the loop uses.
 
 The link owns the bus (opened here, or injected), the frame log, the fault-injecting bus
 wrapper, the simulated drive side it starts (a thread or a process) and the loop's timing;
 the drive profile (``link.profile``: ``wmr`` | ``cia402`` | ``odrive``, see
-:mod:`bridges.can.profiles`) owns the protocol. Per tick, on the caller's thread: the link
+:mod:`wmr_hil.bridges.can.profiles`) owns the protocol. Per tick, on the caller's thread: the link
 calls ``profile.send_cycle`` (the frames go out through :meth:`CanLink._send`), then in
 lockstep blocks in ``bus.recv`` and hands each frame to :meth:`CanLink._on_frame`, which
 counts it, logs it, stops on an error frame and passes it to ``profile.on_frame``; the
@@ -27,10 +27,10 @@ from typing import Any
 import can
 
 from wmr_hil.exceptions import LinkConfigError, LinkInitializationError, LinkOperationError, LinkTimeoutError
-from wmr_hil.link import Link
-from wmr_hil.params import InitialState, RobotParams
-from wmr_hil.procs import spawn, stop as stop_child
-from wmr_hil.signals import Measurement
+from wmr_hil.seam.link import Link
+from wmr_hil.control.params import InitialState, RobotParams
+from wmr_hil.run.procs import spawn, stop as stop_child
+from wmr_hil.control.signals import Measurement
 
 from .busload import _load_text, profile_load
 from .check import check_link_config
@@ -221,7 +221,7 @@ class CanLink(Link):
     def _raise_error(self) -> None:
         raise LinkOperationError(self._error, t_s=self._t if self.time_mode == "lockstep" else None)
 
-    # -- fault layer hooks (CAN-only bus faults, see wmr_hil.faults) ---------------------------
+    # -- fault layer hooks (CAN-only bus faults, see wmr_hil.seam.faults) ---------------------------
     def install_bus_faults(self, specs: Any) -> None:
         """Put a :class:`FaultInjectingBus` between this link and its bus."""
         if not isinstance(self._bus, FaultInjectingBus):
@@ -396,7 +396,7 @@ class CanLink(Link):
             d["pose_source"] = pose.source
             d["pose_node_id"] = pose.localisation_node_id if pose.source == "can" else None
             if pose.source == "odometry":  # the state estimator's wheel odometry, on what
-                d["pose_estimator"] = "wmr_hil.estimator.PoseEstimator (wheel odometry, no pose fused)"
+                d["pose_estimator"] = "wmr_hil.sensing.estimator.PoseEstimator (wheel odometry, no pose fused)"
                 d["odometry_input"] = prof.odometry_input
             d["drives"] = {w.name: {"node_id": w.node_id, "direction": w.direction,
                                     "gear_ratio": w.gear_ratio} for w in cfg.wheels.values()}

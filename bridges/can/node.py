@@ -13,8 +13,8 @@ from typing import Any, Callable
 
 import can
 
-from wmr_hil.link import Link
-from wmr_hil.signals import Measurement
+from wmr_hil.seam.link import Link
+from wmr_hil.control.signals import Measurement
 
 from .faultbus import open_bus
 from .plants import channel_mask

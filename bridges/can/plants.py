@@ -5,9 +5,9 @@ from __future__ import annotations
 from typing import Any, Callable
 
 from wmr_hil.exceptions import LinkInitializationError
-from wmr_hil.link import Link
-from wmr_hil.params import InitialState, RobotParams
-from wmr_hil.signals import PLANT_CHANNELS
+from wmr_hil.seam.link import Link
+from wmr_hil.control.params import InitialState, RobotParams
+from wmr_hil.control.signals import PLANT_CHANNELS
 
 #: ``served_plant`` of a node this link did not start: it cannot know what plant is behind it
 EXTERNAL_NODE = "external node"
@@ -23,9 +23,9 @@ def channels_of(mask: int) -> frozenset[str]:
 
 def make_plant_factory(plant: str, robot: RobotParams, initial: InitialState,
                        plant_config: Any = None, rk4_step_s: float = 1e-3) -> Callable[[], Link]:
-    """A factory of the plant link a node serves: ``fmu`` (bridges.fmu) or ``reference``."""
+    """A factory of the plant link a node serves: ``fmu`` (wmr_hil.bridges.fmu) or ``reference``."""
     if plant == "reference":
-        from wmr_hil.plant import ReferencePlantLink
+        from wmr_hil.seam.reference import ReferencePlantLink
         return lambda: ReferencePlantLink(robot, initial, rk4_step_s)
     if plant == "fmu":
         from ..fmu import FmuLink

@@ -5,7 +5,7 @@
   carries a cycle counter). A simulated localisation node also takes the plant-fault frames
   and announces the plant channels it serves in its heartbeat (``HeartbeatDrive`` layout).
 - ``odometry``: wheel odometry on the controller side, by the project's state estimator
-  (:class:`EstimatorOdometry`: :class:`wmr_hil.estimator.PoseEstimator` with no pose source
+  (:class:`EstimatorOdometry`: :class:`wmr_hil.sensing.estimator.PoseEstimator` with no pose source
   and no gyro, so nothing is fused: it integrates the wheel readings) from the drives'
   wheel positions where they report them, else their velocities. It cannot see the paper's
   velocity losses (the wheels do not). :class:`Odometry` is the plain integrator the link
@@ -21,7 +21,7 @@ import math
 import struct
 from typing import Any
 
-from wmr_hil.sensors import Sensed
+from wmr_hil.sensing.sensors import Sensed
 
 from .settings import PLANT_FAULT_FRAMES
 
@@ -97,14 +97,14 @@ def encode_plant_fault(name: str, values: dict[str, float]) -> bytes:
 
 class EstimatorOdometry:
     """``pose.source = "odometry"``: the drives' wheel readings integrated by the project's
-    state estimator (:class:`wmr_hil.estimator.PoseEstimator`, the EKF every controller
+    state estimator (:class:`wmr_hil.sensing.estimator.PoseEstimator`, the EKF every controller
     runs on under real sensing) with no pose source and no gyro: no measurement is fused, so
     it is its prediction alone, the midpoint-heading integration of the wheel-side body
     velocities (and its covariance is never propagated: nothing asks for it).
 
     ``from_position``: each cycle's wheel *positions* [rad, the paper's sense, unwrapped]
     are the readings; the mean wheel speeds over the cycle are their differences over
-    ``dt_s`` (as encoder counts are in :mod:`wmr_hil.sensors`), so the distance each wheel
+    ``dt_s`` (as encoder counts are in :mod:`wmr_hil.sensing.sensors`), so the distance each wheel
     rolled is exact whatever ``dt_s`` is (wall clock, lost cycles). Else the instantaneous
     wheel speeds at the cycle's end, averaged with the last ones (trapezoid) by the
     estimator itself. Time enters as ``dt_s``."""
@@ -114,10 +114,10 @@ class EstimatorOdometry:
     def __init__(self, robot: Any, dt_s: float, x_m: float, y_m: float, theta_rad: float,
                  wl_radps: float, wr_radps: float, ql_rad: float | None = None,
                  qr_rad: float | None = None):
-        from wmr_hil.estimator import PoseEstimator
-        from wmr_hil.params import InitialState
-        from wmr_hil.sensing_config import EstimatorSpec
-        from wmr_hil.sensors import EncoderSpec, SensorSpec
+        from wmr_hil.sensing.estimator import PoseEstimator
+        from wmr_hil.control.params import InitialState
+        from wmr_hil.sensing.spec import EstimatorSpec
+        from wmr_hil.sensing.sensors import EncoderSpec, SensorSpec
 
         self.r, self.R = robot.wheel_radius_m, robot.half_track_m
         self.from_position = ql_rad is not None and qr_rad is not None

@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from wmr_hil.exceptions import ConfigError
-from wmr_hil.inputs import check_input_file, read_toml
+from wmr_hil.config.inputs import check_input_file, read_toml
 from wmr_hil.resources import config_path
 
 CAN_CONFIG_DIR = config_path("can")
@@ -72,7 +72,7 @@ class CanSettings:
     counts_per_rev: int = 4096
     max_wall_step_s: float = 0.05
     profile: str = "wmr"
-    #: the profile's own validated sections (see ``bridges.can.profiles``)
+    #: the profile's own validated sections (see ``wmr_hil.bridges.can.profiles``)
     profile_config: Any = None
 
 

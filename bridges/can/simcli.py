@@ -19,8 +19,8 @@ from pathlib import Path
 from typing import Any
 
 from wmr_hil.exceptions import ConfigError, LinkInitializationError
-from wmr_hil.inputs import number
-from wmr_hil.params import RobotParams
+from wmr_hil.config.inputs import number
+from wmr_hil.control.params import RobotParams
 
 from .plants import make_plant_factory
 from .settings import _CHOICES, CAN_CONFIG_DIR, load_settings
@@ -79,7 +79,7 @@ def sim_main(args: argparse.Namespace) -> int:
         raise ConfigError(f"link.profile: {cfg} is for profile {s.profile!r}, not {profile!r}")
     if s.interface == "virtual":
         log.warning("bridge %s: the virtual interface reaches this process only", profile)
-    from wmr_hil.config import initial_from_json, load_robot, robot_from_json
+    from wmr_hil.config.scenario import initial_from_json, load_robot, robot_from_json
     robot = (robot_from_json(args.robot_json) if args.robot_json else
              load_robot(args.robot) if args.robot else RobotParams())
     initial = initial_from_json(args.initial_json)

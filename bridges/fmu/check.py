@@ -7,13 +7,13 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from wmr_hil.signals import PLANT_CHANNELS
+from wmr_hil.control.signals import PLANT_CHANNELS
 
 from .archive import check_binary, inspect_fmu
 from .mapping import load_mapping
 from .variables import lookup_variables, unit_of, unit_warnings
 
-#: what a plant without the channel gets instead (wmr_hil.realise)
+#: what a plant without the channel gets instead (wmr_hil.seam.realise)
 _WITHOUT = {"delta_mass_kg": "emulated", "delta_inertia_kgm2": "emulated",
             "v_loss_frac": "refused", "omega_loss_frac": "refused"}
 

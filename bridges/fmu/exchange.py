@@ -7,7 +7,7 @@ import math
 from typing import Any
 
 from wmr_hil.exceptions import LinkOperationError, PlantError
-from wmr_hil.signals import Measurement
+from wmr_hil.control.signals import Measurement
 
 _new = tuple.__new__  # a Measurement from a tuple, without its Python-level __new__
 _isfinite = math.isfinite

@@ -18,9 +18,9 @@ from typing import Any, Mapping
 
 from wmr_hil.exceptions import (LinkConfigError, LinkInitializationError, LinkOperationError,
                                 PlantError)
-from wmr_hil.link import Link
-from wmr_hil.params import InitialState, RobotParams
-from wmr_hil.signals import Measurement
+from wmr_hil.seam.link import Link
+from wmr_hil.control.params import InitialState, RobotParams
+from wmr_hil.control.signals import Measurement
 
 from .archive import check_binary, fmu_description, inspect_fmu, load_slave
 from .check import check_mapping_file

@@ -10,10 +10,10 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from wmr_hil.exceptions import ConfigError, LinkConfigError, LinkInitializationError
-from wmr_hil.inputs import read_toml
-from wmr_hil.params import InitialState, RobotParams
+from wmr_hil.config.inputs import read_toml
+from wmr_hil.control.params import InitialState, RobotParams
 from wmr_hil.resources import config_path
-from wmr_hil.signals import PLANT_CHANNELS
+from wmr_hil.control.signals import PLANT_CHANNELS
 
 PLANTS_DIR = config_path("plants")
 DEFAULT_PLANT_CONFIG = PLANTS_DIR / "wmr_plant_fmi2.toml"
@@ -95,7 +95,7 @@ class PlantMapping:
     def fmu_file(self) -> Path:
         """The FMU file (``builtin:`` ones are built on first use)."""
         if self.builtin is not None:
-            from wmr_hil.fmubuild import ensure_fmu
+            from wmr_hil.seam.fmubuild import ensure_fmu
 
             return ensure_fmu(self.fmi_version or "2.0")
         expanded = os.path.expandvars(self.path)
@@ -197,7 +197,7 @@ def load_mapping(source: str | Path | Mapping[str, Any]) -> PlantMapping:
         name, base = str(path), path.resolve().parent
         if not path.exists():
             raise FmuMappingError(f"plant_config: mapping file {str(path)!r} not found")
-        try:  # a file, readable, not empty, UTF-8, TOML (wmr_hil.inputs)
+        try:  # a file, readable, not empty, UTF-8, TOML (wmr_hil.config.inputs)
             data = read_toml(path, "plant_config")
         except ConfigError as exc:
             raise FmuMappingError([p + _QUOTING if "not valid TOML" in p else p for p in exc.problems],

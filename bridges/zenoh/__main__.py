@@ -1,8 +1,8 @@
-"""``python -m wmr_hil.bridges.zenoh node ...`` (and ``python -m bridges.zenoh`` from the repository root)."""
+"""``python -m wmr_hil.bridges.zenoh node ...`` (and ``python -m wmr_hil.bridges.zenoh`` from the repository root)."""
 
 import sys
 
-from wmr_hil.procs import die_with_parent
+from wmr_hil.run.procs import die_with_parent
 
 die_with_parent()  # started by a link: end with it, in every kill order
 

@@ -10,7 +10,7 @@ import sys
 from typing import Any
 
 from wmr_hil.exceptions import BadInputError, WmrHilError
-from wmr_hil.inputs import number
+from wmr_hil.config.inputs import number
 
 from .node import ZenohPlantNode
 
@@ -46,7 +46,7 @@ def register_cli(subparsers: Any) -> argparse.ArgumentParser:
 
 
 def node_main(args: argparse.Namespace) -> int:
-    from wmr_hil.config import initial_from_json, robot_from_json
+    from wmr_hil.config.scenario import initial_from_json, robot_from_json
     robot = robot_from_json(args.robot_json)
     initial = initial_from_json(args.initial_json)
     connect = [] if args.no_connect else args.connect
@@ -74,7 +74,7 @@ def node_main(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m bridges.zenoh")
+    ap = argparse.ArgumentParser(prog="python -m wmr_hil.bridges.zenoh")
     sub = ap.add_subparsers(dest="cmd", required=True)
     p = sub.add_parser("node", help="serve a plant as a zenoh motor-driver node")
     add_node_arguments(p)

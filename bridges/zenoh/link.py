@@ -23,9 +23,9 @@ import zenoh
 
 from wmr_hil.exceptions import (ConfigError, LinkInitializationError, LinkTimeoutError,
                                 PlantError)
-from wmr_hil.link import Link
-from wmr_hil.params import InitialState, RobotParams
-from wmr_hil.signals import Measurement
+from wmr_hil.seam.link import Link
+from wmr_hil.control.params import InitialState, RobotParams
+from wmr_hil.control.signals import Measurement
 
 from .check import check_link_config
 from .node import ZenohPlantNode
@@ -42,7 +42,7 @@ STATE_SEQ_WINDOW = 100_000
 class ZenohLink(Link):
     """The controller end over zenoh. ``node`` says who runs the plant node:
 
-    - ``process`` (default): this link spawns ``python -m bridges.zenoh node`` on a free
+    - ``process`` (default): this link spawns ``python -m wmr_hil.bridges.zenoh node`` on a free
       loopback port and waits until it answers; stops it (by PID) at shutdown;
     - ``thread``: same, on a thread of this process (quick tests);
     - ``external``: connect to a node already running (``session_config``/``endpoint``).

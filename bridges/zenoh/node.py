@@ -1,6 +1,6 @@
 """zenoh bridge: the plant end, a simulated motor-driver node serving a plant link.
 
-:class:`ZenohPlantNode` serves ``bridges.fmu.FmuLink`` or ``wmr_hil.plant.ReferencePlantLink``
+:class:`ZenohPlantNode` serves ``wmr_hil.bridges.fmu.FmuLink`` or ``wmr_hil.seam.reference.ReferencePlantLink``
 as its own process (``python -m wmr_hil.bridges.zenoh node ...`` / ``wmr-hil bridge zenoh``)
 or on a thread for quick tests; its handlers run on zenoh's callback threads.
 """
@@ -19,8 +19,8 @@ from typing import Any
 import zenoh
 
 from wmr_hil.exceptions import ConfigError, LinkInitializationError
-from wmr_hil.link import Link
-from wmr_hil.params import InitialState, RobotParams
+from wmr_hil.seam.link import Link
+from wmr_hil.control.params import InitialState, RobotParams
 
 from .session import _endpoints, open_session, session_config
 from .wire import (PROTOCOL_VERSION, SESSION_SLICE, T_CMD, T_FAULTS, T_START, T_STOP, T_SYNC,
@@ -34,15 +34,15 @@ CMD_SEQ_WINDOW = 1000
 
 def make_plant(kind: str, robot: RobotParams, initial: InitialState, plant_config: Any = None,
                rk4_step_s: float = 1e-3) -> Link:
-    """The plant link a node serves: ``fmu`` (bridges.fmu.FmuLink) or ``reference``."""
+    """The plant link a node serves: ``fmu`` (wmr_hil.bridges.fmu.FmuLink) or ``reference``."""
     if kind == "reference":
-        from wmr_hil.plant import ReferencePlantLink
+        from wmr_hil.seam.reference import ReferencePlantLink
         return ReferencePlantLink(robot, initial, rk4_step_s=rk4_step_s)
     if kind == "fmu":
         try:
             from ..fmu import FmuLink
         except ImportError as exc:
-            raise LinkInitializationError(f"zenoh node: plant 'fmu' needs bridges.fmu.FmuLink: {exc}") from exc
+            raise LinkInitializationError(f"zenoh node: plant 'fmu' needs wmr_hil.bridges.fmu.FmuLink: {exc}") from exc
         return FmuLink(robot, initial, plant_config=plant_config, rk4_step_s=rk4_step_s)
     raise ConfigError(f"plant: must be 'fmu' or 'reference', got {kind!r}")
 

@@ -14,8 +14,8 @@ from pathlib import Path
 from typing import IO, Any
 
 from wmr_hil.exceptions import LinkInitializationError
-from wmr_hil.procs import spawn, stop as stop_child
-from wmr_hil.params import InitialState, RobotParams
+from wmr_hil.run.procs import spawn, stop as stop_child
+from wmr_hil.control.params import InitialState, RobotParams
 
 
 def node_command(node_ep: str, robot_id: str, plant: str, robot: RobotParams,

@@ -11,7 +11,7 @@ import struct
 from typing import Any, Iterable
 
 from wmr_hil.exceptions import ConfigError, UnsupportedChannelError
-from wmr_hil.signals import Measurement
+from wmr_hil.control.signals import Measurement
 
 # --------------------------------------------------------------------------- keys
 

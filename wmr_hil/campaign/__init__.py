@@ -7,6 +7,6 @@ appends the rows to the results folder, :mod:`.report` summarises them. Nothing 
 the runner knows that a campaign exists. See ``docs/campaigns.md``.
 """
 
-from .variants import Campaign, load_campaign
+from wmr_hil.campaign.variants import Campaign, load_campaign
 
 __all__ = ["Campaign", "load_campaign"]

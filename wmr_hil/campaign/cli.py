@@ -7,8 +7,8 @@ import re
 import sys
 from pathlib import Path
 
-from ..exceptions import ConfigError
-from ..resources import config_path
+from wmr_hil.exceptions import ConfigError
+from wmr_hil.resources import config_path
 
 _ADDRESS = re.compile(r"^(?:(tcp|tls)://)?(\[[0-9A-Fa-f:]+\]|[A-Za-z0-9_.-]+):(\d{1,5})$")
 MAX_WORKERS = 256
@@ -61,8 +61,8 @@ def cmd_campaign(args: argparse.Namespace) -> int:
     if args.workers is not None and args.scheduler is not None:
         raise ConfigError("--workers: the embedded cluster's size; with --scheduler the cluster's "
                           "own workers run (give one of the two)")
-    from .execute import run_campaign
-    from .variants import load_campaign
+    from wmr_hil.campaign.execute import run_campaign
+    from wmr_hil.campaign.variants import load_campaign
 
     campaign = load_campaign(resolve_campaign(args.file))
     out = Path(args.out) if args.out else Path("runs") / f"campaign-{campaign.name}"
@@ -105,7 +105,7 @@ def cmd_report(args: argparse.Namespace) -> int:
     for opt in ("workers", "scheduler", "out", "format"):
         if getattr(args, opt) is not None:
             raise ConfigError(f"--{opt}: not an option of 'campaign report' (use --plots DIR, --json FILE)")
-    from .report import report
+    from wmr_hil.campaign.report import report
 
     text, written = report(args.dir, plots=args.plots, json_path=args.json)
     print(text)

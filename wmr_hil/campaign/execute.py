@@ -13,7 +13,7 @@ Failures:
   times; then dask reports ``KilledWorker`` and the row says ``crashed``. The embedded
   cluster sends each worker one run at a time (``worker-saturation`` 1.0), so a crash
   counts against the run that caused it and no other;
-- Ctrl-C (SIGINT) or SIGTERM stops (:class:`~wmr_hil.stopping.StopSignals`, checked
+- Ctrl-C (SIGINT) or SIGTERM stops (:class:`~wmr_hil.run.stopping.StopSignals`, checked
   between rows, so a stop never lands in the middle of writing one): finished rows are
   written, unfinished runs are cancelled and have no row (``--resume`` runs them).
 """
@@ -30,11 +30,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
 
-from ..exceptions import WmrHilError
-from ..stopping import StopSignals
-from .progress import Progress
-from .store import ResultStore
-from .task import STATUS_CRASHED, STATUS_ERROR, close_process_pools, failed_row, run_variant
+from wmr_hil.exceptions import WmrHilError
+from wmr_hil.run.stopping import StopSignals
+from wmr_hil.campaign.progress import Progress
+from wmr_hil.campaign.store import ResultStore
+from wmr_hil.campaign.task import STATUS_CRASHED, STATUS_ERROR, close_process_pools, failed_row, run_variant
 
 PLUGIN_NAME = "wmr-hil-campaign"
 #: how often the campaign looks for finished runs and for a stop request [s]
@@ -152,7 +152,7 @@ def _start_cluster(campaign: Any, workers: int | None, scheduler: str | None, da
 
 def worker_version() -> str:
     """Run on each worker: the wmr-hil it imports (a worker without it cannot run a variant)."""
-    from .. import __version__
+    from wmr_hil import __version__
 
     return __version__
 
@@ -160,7 +160,7 @@ def worker_version() -> str:
 def _check_workers(client: Any, stream: TextIO) -> None:
     """Every worker can import this package (else every row would be an import error),
     at this package's version (else a warning: rows may differ)."""
-    from .. import __version__
+    from wmr_hil import __version__
 
     try:
         found = client.run(worker_version, on_error="return")

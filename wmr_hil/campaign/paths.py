@@ -2,7 +2,7 @@
 
 A campaign overrides scenario fields by path on the raw data (the parsed TOML table), so
 the scenario is then validated exactly as if the file had said so. A path is checked
-against the scenario's model (:class:`~wmr_hil.config.ScenarioModel`, walked through its
+against the scenario's model (:class:`~wmr_hil.config.scenario.ScenarioModel`, walked through its
 pydantic fields) and against the base scenario's data (a list index must exist): a path
 that names a field the scenario does not have is an error, not a silent no-op.
 """

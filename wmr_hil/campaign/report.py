@@ -18,8 +18,8 @@ from typing import Any
 
 import numpy as np
 
-from ..exceptions import ConfigError
-from .store import read_manifest, read_rows
+from wmr_hil.exceptions import ConfigError
+from wmr_hil.campaign.store import read_manifest, read_rows
 
 RMS = "rmse_position_after_fault_m"
 FAILED = ("error", "crashed")

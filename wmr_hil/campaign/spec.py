@@ -45,8 +45,8 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from ..config import ControllerModel
-from .paths import parse_path
+from wmr_hil.config.scenario import ControllerModel
+from wmr_hil.campaign.paths import parse_path
 
 _STRICT = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True, populate_by_name=True)
 NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$")
@@ -175,7 +175,7 @@ class Target:
                 problems.append(f"{text!r}: {parts[0]}s are listed in [campaign] {parts[0]}s = [...], "
                                 "not swept as fields")
                 continue
-            from .paths import format_path
+            from wmr_hil.campaign.paths import format_path
             self.scenario.append((format_path(parts), parts))
             self.fields.append(format_path(parts))
         if len(set(self.fields)) != len(self.fields):
@@ -188,7 +188,7 @@ def load_campaign_file(raw: dict[str, Any]) -> tuple[CampaignFile | None, list[s
     and left out, so that the rest of the file is still checked (None: nothing usable)."""
     import copy
 
-    from ..config import _problems
+    from wmr_hil.config.scenario import _problems
 
     problems: list[str] = []
     data = copy.deepcopy(raw)

@@ -29,8 +29,8 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
-from ..exceptions import ConfigError
-from .task import TIMING_COLUMNS
+from wmr_hil.exceptions import ConfigError
+from wmr_hil.campaign.task import TIMING_COLUMNS
 
 MANIFEST, CAMPAIGN_COPY, VERSIONS = "campaign.json", "campaign.toml", "versions.json"
 ROWS_DIR, ROWS_CSV = "rows", "runs.csv"

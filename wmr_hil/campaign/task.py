@@ -17,8 +17,8 @@ import threading
 import time
 from typing import Any
 
-from ..exceptions import WmrHilError
-from ..link import Link, link_class, make_link
+from wmr_hil.exceptions import WmrHilError
+from wmr_hil.seam.link import Link, link_class, make_link
 
 #: columns that differ between two runs of the same variant (when, where, how long)
 TIMING_COLUMNS = ("wall_s", "link_s", "link_reused", "worker", "pid", "started_at", "finished_at")
@@ -119,7 +119,7 @@ def result_metrics(res: Any) -> dict[str, Any]:
 def probe_metric_names(sc: Any, controller: str) -> list[str]:
     """The metric names a run of ``sc`` with ``controller`` reports: a two-tick run on the
     reference plant (or, where that plant refuses the scenario, the accumulators' keys)."""
-    from ..runner import build_metrics, run_scenario
+    from wmr_hil.run.runner import build_metrics, run_scenario
 
     try:
         return list(result_metrics(run_scenario(sc, controller, "reference", duration_s=2 * sc.dt_s)))
@@ -163,8 +163,8 @@ def failed_row(v: dict[str, Any], status: str, error: str) -> dict[str, Any]:
 
 def run_variant(v: dict[str, Any], pool: LinkPool | None = None) -> dict[str, Any]:
     """Run one variant -> its row (status ok | stopped | error; never raises for the run)."""
-    from ..runner import run_scenario
-    from .variants import build_scenario
+    from wmr_hil.run.runner import run_scenario
+    from wmr_hil.campaign.variants import build_scenario
 
     if pool is None:
         pool = process_pool(v.get("reuse", True))

@@ -19,14 +19,14 @@ from typing import Any
 
 import numpy as np
 
-from ..config import ControllerModel, RobotModel, Scenario, ScenarioModel, _problems, \
+from wmr_hil.config.scenario import ControllerModel, RobotModel, Scenario, ScenarioModel, _problems, \
     load_scenario, scenario_problems
-from ..inputs import read_toml
-from ..exceptions import ConfigError
-from ..link import available_links
-from ..resources import resolve_scenario
-from .paths import check_path, parse_path, set_path
-from .spec import CampaignFile, Distribution, Target, load_campaign_file
+from wmr_hil.config.inputs import read_toml
+from wmr_hil.exceptions import ConfigError
+from wmr_hil.seam.link import available_links
+from wmr_hil.resources import resolve_scenario
+from wmr_hil.campaign.paths import check_path, parse_path, set_path
+from wmr_hil.campaign.spec import CampaignFile, Distribution, Target, load_campaign_file
 
 #: at most this many problems are listed (a bad grid value recurs in many variants)
 MAX_PROBLEMS = 40
@@ -51,7 +51,7 @@ def apply_overrides(data: dict[str, Any], overrides: dict[str, Any]) -> dict[str
 
 
 def build_scenario(v: dict[str, Any]) -> Scenario:
-    """The run's :class:`~wmr_hil.config.Scenario`, from the variant alone (no file is
+    """The run's :class:`~wmr_hil.config.scenario.Scenario`, from the variant alone (no file is
     read: a worker on another host needs nothing but the package)."""
     raw = apply_overrides(v["scenario_data"], v["overrides"])
     model, problems = scenario_problems(raw)
@@ -299,7 +299,7 @@ def _metric_names(bases: list[dict[str, Any]], controllers: list[str], wanted: l
                   problems: list[str]) -> list[str]:
     """The metric columns: the names a run really reports (a two-tick probe run of each
     base scenario and controller on the reference plant), or the chosen subset of them."""
-    from .task import probe_metric_names
+    from wmr_hil.campaign.task import probe_metric_names
 
     known: list[str] = []
     for b in bases:

@@ -1,6 +1,6 @@
 """The drive-profile seam: what the CAN link asks of the protocol spoken to one kind of drive.
 
-The link (:class:`bridges.can.link.CanLink`) owns the bus, the frame log, the fault-injecting
+The link (:class:`wmr_hil.bridges.can.link.CanLink`) owns the bus, the frame log, the fault-injecting
 bus wrapper and the loop's timing (lockstep: wait in the caller's thread for the measurement
 the profile says is complete; wall: drain, send, return the freshest). A profile owns the
 protocol: bring-up, the cyclic exchange, supervision (heartbeat, EMCY, axis errors) and the
@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING, Any, Callable
 
 import can
 
-from wmr_hil.signals import Measurement
+from wmr_hil.control.signals import Measurement
 
 if TYPE_CHECKING:  # pragma: no cover
     from ..link import CanLink

@@ -30,7 +30,7 @@ import can
 import canopen
 
 from wmr_hil.exceptions import LinkInitializationError
-from wmr_hil.signals import Measurement
+from wmr_hil.control.signals import Measurement
 
 from .. import cia402_objects as co
 from ..cia402_config import Cia402Config, load_cia402_config

@@ -24,7 +24,7 @@ from typing import Any, Callable
 import can
 
 from wmr_hil.exceptions import LinkInitializationError
-from wmr_hil.signals import Measurement
+from wmr_hil.control.signals import Measurement
 
 from .. import odrive_proto as op
 from ..odrive_config import OdriveConfig, load_odrive_config

@@ -1,5 +1,5 @@
 """Profile ``wmr``: the project's own DBC (``configs/can/wmr.dbc``) spoken to the simulated
-two-wheel drive node :class:`bridges.can.node.CanDriveNode` (see ``docs/can.md``).
+two-wheel drive node :class:`wmr_hil.bridges.can.node.CanDriveNode` (see ``docs/can.md``).
 
 One cycle: ``[PlantFaultMass] [PlantFaultLoss] TorqueCmd SYNC(c)``, answered by
 ``WheelFbLeft(c) WheelFbRight(c) PoseXY PoseTheta(c)``. The node's heartbeat carries its NMT
@@ -17,7 +17,7 @@ from typing import Any, Callable
 import can
 
 from wmr_hil.exceptions import LinkInitializationError, LinkTimeoutError
-from wmr_hil.signals import PLANT_CHANNELS, Measurement
+from wmr_hil.control.signals import PLANT_CHANNELS, Measurement
 
 from ..busload import wmr_schedule
 from ..plants import channels_of

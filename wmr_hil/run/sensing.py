@@ -1,0 +1,155 @@
+"""The runner's part of real sensing: which controller runs on the estimator, the sensor
+model in the fault layer, the oracle's truth handle, and the detection report."""
+
+from __future__ import annotations
+
+from dataclasses import asdict
+from typing import Any
+
+from wmr_hil.control.controllers import Controller, ControllerSpec
+from wmr_hil.sensing.detection import (detection_report, fault_windows, min_detectable_wheel_bias,
+                        tail_report)
+from wmr_hil.exceptions import ConfigError, LinkConfigError
+from wmr_hil.sensing.fused import FusedController, make_fused
+from wmr_hil.control.oracle import TruthHandle
+from wmr_hil.sensing.sensors import SensorModel
+
+#: what ``compare`` runs by default: the paper's three and the oracle (the floor every
+#: controller is measured against) ...
+DEFAULT_IDEAL = ("pid", "ipid", "ftc", "oracle")
+#: ... and with real sensing the noise-robust variants too
+DEFAULT_SENSING = ("pid", "ipid", "ftc", "ftc_obs", "ftc_ekf", "oracle")
+
+
+def default_controllers(sc: Any) -> tuple[str, ...]:
+    names = DEFAULT_IDEAL if sc.sensors.ideal else DEFAULT_SENSING
+    return tuple(n for n in names if n in sc.controllers)
+
+
+def uses_estimator(sc: Any, spec: ControllerSpec) -> bool:
+    """Real sensing puts every controller on the estimator (the same estimated pose for
+    all); with ideal sensing only those that need it (fault states) run on it."""
+    return not sc.sensors.ideal or spec.source == "estimator"
+
+
+def check_controller(sc: Any, spec: ControllerSpec) -> None:
+    """Refuse at start a controller this scenario's estimator cannot serve."""
+    if spec.source == "estimator" and not sc.estimator.fault_states:
+        raise ConfigError(f"controller '{spec.name}': fault_estimate = \"estimator\" needs the "
+                          "estimator's fault states, but the scenario sets [estimator] "
+                          "fault_states = false", source=sc.path.name)
+
+
+#: robot parameters that are the plant's physics: a plant must realise them itself
+PLANT_PHYSICS = ("wheel_viscous_friction_nms", "wheel_coulomb_friction_nm",
+                 "coulomb_smoothing_radps", "motor_time_constant_s")
+
+
+def check_plant(sc: Any, link: Any, plant: str) -> None:
+    """Refuse (exit 2) a robot with friction or motor lag on an FMU whose mapping does not
+    set them: that plant would silently run without (another robot than the file says)."""
+    params = getattr(getattr(link, "mapping", None), "parameters", None)
+    if params is None:  # the reference plant and the bus nodes take the robot whole
+        return
+    rb = sc.robot
+    if rb.frictionless:
+        return
+    refs = {getattr(v, "ref", None) for v in params.values()}
+    missing = [f for f in PLANT_PHYSICS if f"robot.{f}" not in refs
+               and (f != "coulomb_smoothing_radps" or rb.wheel_coulomb_friction_nm != 0.0)
+               and getattr(rb, f) != 0.0]
+    if missing:
+        src = getattr(link.mapping, "source", "the plant mapping")
+        raise LinkConfigError(
+            f"robot: {', '.join(f'{f} = {getattr(rb, f)!r}' for f in missing)} "
+            f"({sc.robot_path}) not realised by plant '{plant}': {src} maps no FMU parameter "
+            f"from {', '.join('robot.' + f for f in missing)}; map them under [parameters], "
+            "or use a robot file without friction and motor lag (configs/robot.toml)")
+
+
+def sensor_model(sc: Any, spec: ControllerSpec) -> SensorModel | None:
+    """The scenario's sensors between the plant and the controller (None: ideal)."""
+    return None if sc.sensors.ideal else SensorModel(sc.sensors, spec.model, sc.dt_s)
+
+
+def build_controller(sc: Any, spec: ControllerSpec, layer: Any) -> Controller:
+    """The paper's controller on the measurement (ideal sensing), or the fused one on the
+    estimator. Only the oracle is handed the truth, and only through the layer's handle."""
+    truth = TruthHandle(layer, sc.robot) if spec.source == "truth" else None
+    if spec.source == "truth" and sc.sensors.ideal:
+        return FusedController(spec, sc.trajectory, sc.dt_s, None, None, truth)
+    if not uses_estimator(sc, spec):
+        return Controller(spec, sc.trajectory, sc.dt_s)
+    return make_fused(spec, sc.trajectory, sc.dt_s, sc.estimator, sc.sensors, sc.initial, truth)
+
+
+def estimator_meta(sc: Any, ctrl: Any) -> dict[str, Any] | None:
+    if getattr(ctrl, "est", None) is None:
+        return None
+    det = ctrl.detector
+    return {**asdict(sc.estimator),
+            "calibration": det.cal.as_dict() if det is not None else None}
+
+
+def detection_result(sc: Any, ctrl: Any, res: Any) -> None:
+    """Add the detection report of a detecting controller to ``res.observer``.
+
+    The statistical detector (fused controllers that estimate faults) is scored against
+    the scenario's fault windows; the paper's controller on ideal sensing keeps its
+    threshold detection (the metrics' first crossing, with false alarms counted before
+    the onset)."""
+    obs = res.observer
+    spec = ctrl.spec
+    detecting = spec.source in ("observer", "estimator")
+    obs["detecting"] = detecting
+    obs["on_estimator"] = getattr(ctrl, "est", None) is not None
+    obs["detector"] = None
+    if not detecting:
+        for k in ("fault_detection_time_s", "detection_delay_s", "false_alarms_per_hour",
+                  "missed_detections"):
+            obs[k] = None
+        return
+    det = getattr(ctrl, "detector", None)
+    if det is not None:
+        rep = detection_report(det.episodes, fault_windows(sc.fault_list), sc.eval_start_s,
+                               res.t_end_s)
+        obs.update(rep)
+        obs["detector"] = "chi2"
+        obs["detected_by"] = next((e[2] for e in det.episodes
+                                   if rep["fault_detection_time_s"] is not None
+                                   and e[0] == rep["fault_detection_time_s"]), None)
+        obs["calibration"] = det.cal.as_dict()
+        obs["statistics"] = tail_report(det)
+        est = ctrl.est
+        obs["estimator_counts"] = {"poses": est.n_pose, "gyro": est.n_gyro,
+                                   "poses_rejected": est.n_rejected,
+                                   "poses_too_old": est.n_too_old}
+        gyro_thr = det.cal.threshold.get("gyro")
+        obs["encoder_bias_detectable_radps"] = (
+            min_detectable_wheel_bias(gyro_thr, est.gyro_S, est.r, est.R)
+            if gyro_thr is not None and est.gyro_S is not None else None)
+    else:
+        obs["detector"] = "threshold"
+    if obs.get("fault_detection_time_s") is not None:
+        iso = obs.get("isolation_channel")
+        velocity = iso is None or iso.startswith("both wheel speeds")
+        # a fault that is not a velocity loss is reported as what the isolator says
+        obs["detected_as"] = "velocity loss (Δv, Δω)" if velocity else iso
+    else:
+        obs["detected_as"] = None
+
+
+#: per detecting controller in the ``compare`` JSON (None for the others)
+DETECTION_KEYS = ("fault_detection_time_s", "detection_delay_s", "false_alarms_per_hour",
+                  "missed_detections", "detected_as")
+
+
+def oracle_ratios(doc: dict[str, Any], after_fault: bool) -> None:
+    """Each controller's tracking error over the oracle's (after the fault if any)."""
+    cs = doc["controllers"]
+    key = "rmse_position_after_fault_m" if after_fault else "rmse_position_m"
+    ref = cs.get("oracle", {}).get(key)
+    doc["ratio_to_oracle_of"] = key if ref else None
+    for c in cs.values():
+        v = c.get(key)
+        c["ratio_to_oracle"] = (v / ref) if (ref and v is not None) else None

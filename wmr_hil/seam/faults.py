@@ -1,0 +1,477 @@
+"""The fault layer: one scheduled, seeded fault library that wraps any link.
+
+A :class:`FaultLayer` is a :class:`~wmr_hil.seam.link.Link` around a link. Each tick it
+
+1. drives the plant-side channels (the paper's Delta_v, Delta_omega as loss fractions;
+   the mass and inertia profiles) through the plant's own inputs;
+2. applies actuator faults to the torque commands on their way out;
+3. applies bus faults to the command and measurement samples (loss, burst loss, delay,
+   reordering, corruption) — on CAN, frame-level faults (error frames, bus-off) are
+   handed to the CAN link's bus wrapper, so they sit exactly at the bus interface;
+4. applies sensor faults to the measurement on its way in.
+
+Every fault has a channel, a kind, a window ``[start_s, end_s)``, a magnitude profile
+(step, ramp, sinusoid) and a seed; the same seed gives the same run. What each fault did
+is kept in :attr:`FaultLayer.injected` (plant channels), :attr:`applied_torques` and
+:attr:`true_measurement`, which the loop records beside the signals they touched.
+"""
+
+from __future__ import annotations
+
+import collections
+import math
+import random
+from dataclasses import dataclass, field
+from typing import Any, Iterable
+
+from wmr_hil.exceptions import ConfigError, UnsupportedChannelError
+from wmr_hil.seam.link import Link
+from wmr_hil.control.params import RobotParams
+from wmr_hil.seam.realise import realise
+from wmr_hil.seam.schedule import ScheduledChannel
+from wmr_hil.control.signals import PLANT_CHANNELS, Measurement
+
+ACTUATOR_CHANNELS = ("tau_left", "tau_right")
+ACTUATOR_KINDS = ("loss_of_effectiveness", "bias", "stuck", "saturation", "dropout")
+SENSOR_SIGNALS = ("x_m", "y_m", "theta_rad", "v_mps", "omega_radps",
+                  "wheel_left_radps", "wheel_right_radps")
+SENSOR_GROUPS = {"pose": ("x_m", "y_m", "theta_rad"),
+                 "encoders": ("wheel_left_radps", "wheel_right_radps")}
+SENSOR_CHANNELS = SENSOR_SIGNALS + tuple(SENSOR_GROUPS)
+SENSOR_KINDS = ("bias", "drift", "noise", "stuck", "delay", "dropout", "nan")
+BUS_CHANNEL = "bus"
+#: sample-level bus faults (every link) and frame-level ones (CAN only; the FMI-LS-BUS
+#: CAN operations' vocabulary: Bus Error -> error_frame, Status bus-off -> bus_off)
+BUS_KINDS = ("loss", "burst_loss", "delay", "reorder", "corruption")
+CAN_BUS_KINDS = ("error_frame", "bus_off")
+PLANT_KIND = "plant"
+
+_IDX = {name: i for i, name in enumerate(Measurement._fields)}
+
+
+@dataclass(frozen=True)
+class FaultSpec:
+    """One fault as the scenario declares it."""
+
+    channel: str
+    kind: str = PLANT_KIND
+    start_s: float = 0.0
+    end_s: float = math.inf
+    profile: str = "step"
+    value: float = 0.0
+    slope_per_s: float = 0.0
+    offset: float = 0.0
+    amplitude: float = 0.0
+    omega_radps: float = 0.0
+    phase_rad: float = 0.0
+    probability: float = 0.0
+    burst_length: int = 1
+    delay_s: float = 0.0
+    seed: int = 0
+    where: str = "faults"  # where it was declared (for messages)
+    #: incipient fault: the magnitude rises linearly over this long from start_s
+    ramp_in_s: float = 0.0
+
+    @property
+    def category(self) -> str:
+        if self.channel in PLANT_CHANNELS:
+            return "plant"
+        if self.channel in ACTUATOR_CHANNELS:
+            return "actuator"
+        if self.channel in SENSOR_CHANNELS:
+            return "sensor"
+        if self.channel == BUS_CHANNEL:
+            return "bus"
+        return "?"
+
+    def magnitude(self) -> ScheduledChannel:
+        return ScheduledChannel(self.channel, self.profile, self.start_s, self.end_s, self.value,
+                                self.slope_per_s, self.offset, self.amplitude, self.omega_radps,
+                                self.phase_rad, self.ramp_in_s)
+
+
+def check_spec(f: FaultSpec) -> list[str]:
+    """Problems with one fault (kind valid for its channel, parameters in range)."""
+    w = f.where
+    cat = f.category
+    kinds = {"plant": (PLANT_KIND,), "actuator": ACTUATOR_KINDS, "sensor": SENSOR_KINDS,
+             "bus": BUS_KINDS + CAN_BUS_KINDS}.get(cat)
+    if kinds is None:
+        every = PLANT_CHANNELS + ACTUATOR_CHANNELS + SENSOR_CHANNELS + (BUS_CHANNEL,)
+        return [f"{w}.channel: unknown '{f.channel}'; expected one of {', '.join(every)}"]
+    probs = []
+    if f.kind not in kinds:
+        probs.append(f"{w}.kind: '{f.kind}' does not apply to {cat} channel '{f.channel}'; "
+                     f"expected one of {', '.join(kinds)}")
+    if f.kind in ("dropout", "loss", "reorder", "corruption", "burst_loss") and not (0 < f.probability <= 1):
+        probs.append(f"{w}.probability: must be in (0, 1] for kind '{f.kind}', got {f.probability}")
+    if f.kind == "burst_loss" and f.burst_length < 1:
+        probs.append(f"{w}.burst_length: must be >= 1, got {f.burst_length}")
+    if f.kind == "delay" and not f.delay_s > 0:
+        probs.append(f"{w}.delay_s: must be > 0 for kind 'delay', got {f.delay_s}")
+    if f.profile == "v_proportional_sinusoid" and f.channel not in ("v_loss_frac", "omega_loss_frac"):
+        probs.append(f"{w}.profile: 'v_proportional_sinusoid' applies to the loss-fraction "
+                     f"channels v_loss_frac, omega_loss_frac (Delta = fraction x velocity), "
+                     f"not to '{f.channel}'")
+    if f.end_s <= f.start_s:
+        probs.append(f"{w}.end_s: must be > start_s ({f.start_s}), got {f.end_s}")
+    return probs
+
+
+class _Active:
+    """A fault compiled for the tick: window, magnitude closure, its own RNG and state."""
+
+    __slots__ = ("spec", "a", "b", "mag", "rng", "held", "burst_left", "queue", "queue_in",
+                 "n", "kind", "idx", "p", "count")
+
+    def __init__(self, spec: FaultSpec, dt_s: float, stream: int = 0):
+        self.spec = spec
+        self.kind = spec.kind
+        self.a, self.b = spec.start_s, spec.end_s
+        self.mag = spec.magnitude().compile()
+        self.rng = random.Random(spec.seed * 2 + stream)
+        self.held: Any = None
+        self.burst_left = 0
+        self.n = max(1, round(spec.delay_s / dt_s)) if spec.kind == "delay" else 0
+        self.queue: collections.deque = collections.deque()     # commands (out)
+        self.queue_in: collections.deque = collections.deque()  # measurements (in)
+        self.p = spec.probability
+        self.count = 0
+        ch = spec.channel
+        if ch in SENSOR_GROUPS:
+            self.idx = tuple(_IDX[s] for s in SENSOR_GROUPS[ch])
+        elif ch in _IDX:
+            self.idx = (_IDX[ch],)
+        elif ch in ACTUATOR_CHANNELS:
+            self.idx = (ACTUATOR_CHANNELS.index(ch),)
+        else:
+            self.idx = ()
+
+    def lost(self) -> bool:
+        """Per-tick loss decision (random, or in bursts)."""
+        if self.kind == "burst_loss" or self.spec.burst_length > 1:
+            if self.burst_left > 0:
+                self.burst_left -= 1
+                return True
+            if self.rng.random() < self.p:
+                self.burst_left = self.spec.burst_length - 1
+                return True
+            return False
+        return self.rng.random() < self.p
+
+
+def _summed(fns: list) -> Any:
+    """Several schedule entries on one channel: their values added in order, from 0.0."""
+    def value(t: float) -> float:
+        v = 0.0
+        for fn in fns:
+            v += fn(t)
+        return v
+    return value
+
+
+class FaultLayer(Link):
+    """Wraps ``inner`` and applies ``faults`` (FaultSpec list) on every tick. ``robot``
+    (the controller's model) gives the wheel geometry for encoder faults, and the nominal
+    mass and inertia of an emulated mass or inertia change (:mod:`wmr_hil.seam.realise`)."""
+
+    time_mode = "lockstep"
+
+    def __init__(self, inner: Link, faults: Iterable[FaultSpec], dt_s: float,
+                 robot: RobotParams | None = None, scenario: str | None = None,
+                 sensors: Any = None):
+        self.inner = inner
+        #: the sensor model (:mod:`wmr_hil.sensing.sensors`) between the plant's true state and
+        #: what the faults act on; None: the true state (ideal sensing)
+        self.sensors = sensors
+        self.robot = robot if robot is not None else RobotParams()
+        self.name = inner.name
+        self.time_mode = inner.time_mode
+        self.plant_channels = inner.plant_channels
+        self.specs = list(faults)
+        self.dt_s = dt_s
+        problems = [p for f in self.specs for p in check_spec(f)]
+        if problems:
+            raise ConfigError(problems)
+        self._check_link(scenario)
+        self.t = 0.0
+        self._plant: dict[str, list] = {}
+        for f in self.specs:
+            if f.category == "plant":
+                self._plant.setdefault(f.channel, []).append(f.magnitude().compile())
+        emulated = self.realisation.emulated
+        self._plant_items = [(c, fns, inner.plant_input_setter(c)) for c, fns in self._plant.items()
+                             if c not in emulated]
+        #: per plant channel, one function of t (several schedule entries summed in order)
+        self._plant_fns = [(c, fns[0] if len(fns) == 1 else _summed(fns), setter)
+                           for c, fns, setter in self._plant_items]
+        self.injected = {c: 0.0 for c in self._plant}
+        self._last_set: dict[str, float | None] = {c: None for c in self._plant}
+        # emulated mass / inertia: torque sum and difference scaled by m/(m+dm), I/(I+dI)
+        self._emul_items = [(c, self._plant[c]) for c in emulated]
+        self._emulating = bool(emulated)
+        self._k_sum = self._k_diff = 1.0
+        self._act = [_Active(f, dt_s) for f in self.specs if f.category == "actuator"]
+        self._sens = [_Active(f, dt_s) for f in self.specs if f.category == "sensor"]
+        # each direction has its own state and random stream (commands out, samples in)
+        bus = [f for f in self.specs if f.category == "bus" and f.kind in BUS_KINDS]
+        #: on a CAN bus in a wall-clock run the bus faults act on frames, through the
+        #: link's python-can bus wrapper; elsewhere (and in lockstep, where a lost SYNC
+        #: would stop the plant's time) on the samples
+        self.frame_level = bool(bus) and hasattr(inner, "install_frame_faults") \
+            and inner.time_mode == "wall"
+        self._frame_counts: dict[str, int] = {}
+        if self.frame_level:
+            self._frame_counts = inner.install_frame_faults(
+                [_Active(f, dt_s, stream=1) for f in bus],
+                [_Active(f, dt_s) for f in bus if f.kind != "reorder"])
+            bus = []
+        self._bus_out = [_Active(f, dt_s) for f in bus if f.kind != "reorder"]
+        self._bus = [_Active(f, dt_s, stream=1) for f in bus]
+        self._can = [f for f in self.specs if f.category == "bus" and f.kind in CAN_BUS_KINDS]
+        self._passthrough = not (self._act or self._sens or self._bus) and sensors is None
+        self.applied_torques = (0.0, 0.0)
+        self._delivered = (0.0, 0.0)
+        self.true_measurement: Measurement | None = None
+        self._out: Measurement | None = None
+        self.counters = collections.Counter()
+        self._can_due = sorted(((f.start_s, f.kind) for f in self._can), reverse=True)
+        if self._can:
+            self.inner.install_bus_faults(self._can)  # type: ignore[attr-defined]
+
+    def _check_link(self, scenario: str | None) -> None:
+        """Refuse at start what this link cannot carry; decide what is emulated."""
+        self.realisation = realise(self.specs, self.inner, self.robot, scenario)
+        can_faults = [f for f in self.specs if f.category == "bus" and f.kind in CAN_BUS_KINDS]
+        if can_faults and not hasattr(self.inner, "install_bus_faults"):
+            kinds = ", ".join(sorted({f.kind for f in can_faults}))
+            where = ", ".join(f.where for f in can_faults)
+            raise UnsupportedChannelError(
+                f"scenario {scenario + ' ' if scenario else ''}cannot run on this plant: {where}: "
+                f"bus fault(s) {kinds} exist only on a CAN bus; link '{self.inner.name}' "
+                f"cannot carry them (CAN-only kinds: {', '.join(CAN_BUS_KINDS)}); to run it, "
+                f"use --plant can")
+
+    # -- the tick -------------------------------------------------------------------------
+
+    def begin_tick(self, t: float) -> None:
+        """Called by the loop before the controller runs: sets the time and the plant
+        channels for ``[t, t + dt)``."""
+        self.t = t
+        if self.frame_level:
+            self.inner.set_fault_time(t)  # type: ignore[attr-defined]
+        due = self._can_due
+        while due and due[-1][0] <= t:
+            _, kind = due.pop()
+            self.counters[f"can_{kind}"] += 1
+            self.inner.trigger_bus_fault(kind)  # type: ignore[attr-defined]
+        inj = self.injected
+        last = self._last_set
+        for c, fn, setter in self._plant_fns:
+            v = fn(t)
+            inj[c] = v
+            if v != last[c]:
+                setter(v)
+                last[c] = v
+        if self._emulating:
+            self._emulate(t)
+
+    def _emulate(self, t: float) -> None:
+        """The emulated channels' values for ``[t, t + dt)`` -> the torque scale factors."""
+        inj, changed = self.injected, False
+        for c, fns in self._emul_items:
+            v = 0.0
+            for fn in fns:
+                v += fn(t)
+            if v != inj[c]:
+                inj[c] = v
+                changed = True
+        if changed:
+            m, i = self.robot.mass_kg, self.robot.inertia_kgm2
+            dm, di = inj.get("delta_mass_kg", 0.0), inj.get("delta_inertia_kgm2", 0.0)
+            if not (m + dm > 0 and i + di > 0):
+                raise ConfigError(f"{'delta_mass_kg' if not m + dm > 0 else 'delta_inertia_kgm2'}: "
+                                  f"m + dm = {m + dm!r} kg, I + dI = {i + di!r} kg m^2 at t = {t} s; "
+                                  "both must stay > 0")
+            self._k_sum = m / (m + dm)
+            self._k_diff = i / (i + di)
+
+    def start(self) -> Measurement:
+        m = self.inner.start()
+        self.true_measurement = m
+        if self.sensors is not None:
+            m = self.sensors.start(m)
+        self._out = m
+        return m
+
+    def exchange(self, tau_left_nm: float, tau_right_nm: float, dt_s: float) -> Measurement:
+        cmd = self.command(tau_left_nm, tau_right_nm)
+        return self.deliver(cmd[0], cmd[1], dt_s)
+
+    def command(self, tau_left_nm: float, tau_right_nm: float) -> tuple[float, float]:
+        """The torques that reach the drives at this tick: actuator and bus faults on the
+        command sample (recorded as ``applied_torques``)."""
+        if self._passthrough:
+            cmd = (tau_left_nm, tau_right_nm)
+            self.applied_torques = cmd
+            return cmd
+        t = self.t
+        tau = [tau_left_nm, tau_right_nm]
+        for a in self._act:
+            i = a.idx[0]
+            if not (a.a <= t < a.b):
+                a.held = None
+                continue
+            k = a.kind
+            if k == "loss_of_effectiveness":
+                tau[i] *= 1.0 - a.mag(t)
+            elif k == "bias":
+                tau[i] += a.mag(t)
+            elif k == "saturation":
+                lim = abs(a.mag(t))
+                tau[i] = min(lim, max(-lim, tau[i]))
+            elif k == "stuck":  # at `value` if given, else at what it had at the onset
+                if a.held is None:
+                    a.held = a.spec.value if a.spec.value != 0.0 else self._delivered[i]
+                tau[i] = a.held
+            elif k == "dropout":  # the command does not arrive: the drive keeps the last one
+                if a.lost():
+                    tau[i] = self._delivered[i]
+                    a.count += 1
+        cmd = (tau[0], tau[1])
+        for b in self._bus_out:
+            if not (b.a <= t < b.b):
+                continue
+            if b.kind in ("loss", "burst_loss", "corruption") and b.lost():
+                cmd = self._delivered
+                self.counters[f"cmd_{b.kind}"] += 1
+            elif b.kind == "delay":
+                b.queue.append(cmd)
+                cmd = b.queue.popleft() if len(b.queue) > b.n else self._delivered
+        self._delivered = cmd
+        self.applied_torques = cmd
+        return cmd
+
+    def deliver(self, tau_left_nm: float, tau_right_nm: float, dt_s: float) -> Measurement:
+        """Send the (already faulted) torques (scaled when the mass or inertia is emulated);
+        bus and sensor faults on the measurement."""
+        if self._emulating:  # eq. 10 at the interface: see wmr_hil.seam.realise
+            s = self._k_sum * (tau_left_nm + tau_right_nm)
+            d = self._k_diff * (tau_left_nm - tau_right_nm)
+            tau_left_nm = 0.5 * (s + d)
+            tau_right_nm = 0.5 * (s - d)
+        if self._passthrough:
+            m = self.inner.exchange(tau_left_nm, tau_right_nm, dt_s)
+            self.true_measurement = m
+            return m
+        cmd = (tau_left_nm, tau_right_nm)
+        t = self.t
+        m = self.inner.exchange(cmd[0], cmd[1], dt_s)
+        self.true_measurement = m
+        if self.sensors is not None:
+            m = self.sensors.sense(m)
+        t1 = t + dt_s
+        # bus faults on the measurement sample
+        prev = self._out
+        for b in self._bus:
+            if not (b.a <= t1 < b.b):
+                b.burst_left, b.held = (0, None) if b.kind == "reorder" else (b.burst_left, b.held)
+                continue
+            k = b.kind
+            if k in ("loss", "burst_loss", "corruption"):
+                if b.lost():
+                    m = prev
+                    self.counters[f"meas_{k}"] += 1
+            elif k == "delay":
+                b.queue_in.append(m)
+                m = b.queue_in.popleft() if len(b.queue_in) > b.n else prev
+            elif k == "reorder":
+                # sample k is overtaken by sample k+1 and arrives after it, one tick late:
+                # tick k sees the old sample, k+1 the newer one, k+2 the older one again
+                st = b.burst_left
+                if st == 1:
+                    b.burst_left = 2
+                elif st == 2:
+                    m, b.held, b.burst_left = b.held, None, 0
+                    self.counters["meas_reordered"] += 1
+                elif b.rng.random() < b.p:
+                    b.held, m, b.burst_left = m, prev, 1
+        # sensor faults
+        if self._sens:
+            m = self._sense(m, t1)
+        self._out = m
+        return m
+
+    def _sense(self, m: Measurement, t: float) -> Measurement:
+        vals = list(m)
+        wheels_touched = False
+        for s in self._sens:
+            if not (s.a <= t < s.b):
+                s.held = None
+                s.queue.clear()
+                continue
+            k = s.kind
+            idx = s.idx
+            if k in ("bias", "drift"):
+                mag = s.mag(t)
+                for i in idx:
+                    vals[i] += mag
+            elif k == "noise":
+                sigma = s.mag(t)
+                for i in idx:
+                    vals[i] += s.rng.gauss(0.0, sigma)
+            elif k == "stuck":
+                if s.held is None:
+                    s.held = [vals[i] for i in idx]
+                for j, i in enumerate(idx):
+                    vals[i] = s.held[j]
+            elif k == "nan":
+                for i in idx:
+                    vals[i] = math.nan
+            elif k == "delay":
+                s.queue.append([vals[i] for i in idx])
+                old = s.queue.popleft() if len(s.queue) > s.n else s.queue[0]
+                for j, i in enumerate(idx):
+                    vals[i] = old[j]
+            elif k == "dropout":
+                if s.held is None:
+                    s.held = [vals[i] for i in idx]
+                if s.lost():
+                    s.count += 1
+                    for j, i in enumerate(idx):
+                        vals[i] = s.held[j]
+                else:
+                    s.held = [vals[i] for i in idx]
+            if any(i in (6, 7) for i in idx):
+                wheels_touched = True
+        if wheels_touched:  # the controller's v, omega come from the encoders
+            r, R = self._geometry()
+            wl, wr = vals[6], vals[7]
+            vals[4] = r * (wl + wr) * 0.5
+            vals[5] = r * (wl - wr) / (2.0 * R)
+        return type(m)(*vals)  # a Measurement, or a sensor model's Sensed
+
+    def _geometry(self) -> tuple[float, float]:
+        return self.robot.wheel_radius_m, self.robot.half_track_m
+
+    # -- seam -----------------------------------------------------------------------------
+
+    def set_plant_input(self, channel: str, value: float) -> None:
+        self.inner.set_plant_input(channel, value)
+
+    def describe(self) -> dict[str, Any]:
+        return self.inner.describe()
+
+    def command_zero(self) -> None:
+        self.inner.command_zero()
+
+    def shutdown(self) -> None:
+        self.inner.shutdown()
+
+    def stats(self) -> dict[str, int]:
+        out = dict(self.counters)
+        out.update(self._frame_counts)
+        for a in self._act + self._sens:
+            if a.count:
+                out[f"{a.spec.channel}_{a.kind}"] = a.count
+        return out

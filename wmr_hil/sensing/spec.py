@@ -1,0 +1,225 @@
+"""The ``[sensors]`` and ``[estimator]`` tables of a scenario -> SensorSpec, EstimatorSpec.
+
+```toml
+[sensors]
+preset = "lidar"          # ideal | mocap | lidar | odometry_only (wmr_hil.sensing.sensors.PRESETS)
+seed = 7                  # optional; default: scenario seed * 1000 + 500
+
+[sensors.pose]            # optional: overrides fields of the preset's pose source
+latency_s = 0.05          # rate_hz, latency_s, sigma_xy_m, sigma_theta_rad,
+                          # outlier_probability, outlier_sigma_m, outlier_sigma_theta_rad
+# enabled = false         # no pose source at all (odometry only)
+
+[sensors.encoders]        # counts_per_rev (0: ideal), noise_counts
+[sensors.gyro]            # rate_hz, sigma_radps, bias_radps; enabled = false: no gyro
+
+[estimator]               # any field of wmr_hil.sensing.estimator.EstimatorSpec, e.g.
+false_alarms_per_hour = 0.01
+```
+
+Without ``preset`` the sensors start from nothing (no pose, ideal encoders, no gyro) and
+the tables say what there is. ``preset = "ideal"`` takes no sub-tables: it is today's
+perfect sensing (the true state every tick), bit for bit.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields, replace
+from typing import Annotated, Any
+
+from dataclasses import MISSING
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from wmr_hil.sensing.sensors import PRESETS, EncoderSpec, GyroSpec, PoseSourceSpec, SensorSpec
+
+Pos = Annotated[float, Field(gt=0)]
+NonNeg = Annotated[float, Field(ge=0)]
+Prob = Annotated[float, Field(ge=0, le=1)]
+
+
+@dataclass(frozen=True)
+class EstimatorSpec:
+    """Settings of the estimator ([estimator] in a scenario). Noise densities per second."""
+
+    #: estimate Delta_v, Delta_omega as augmented states (else they stay 0)
+    fault_states: bool = True
+    q_xy_m2ps: float = 1e-10
+    q_theta_rad2ps: float = 1e-10
+    #: fault states, nominal mode (no fault declared): they may drift, slowly
+    q_dv_m2ps3: float = 0.0
+    q_dw_rad2ps3: float = 0.0
+    #: white noise on the rate of dv [(m/s^2)^2/s] (0: dv is a plain random walk)
+    q_dv_rate_m2ps5: float = 0.0
+    #: fault states once a fault is declared (the detector's alarm): agile
+    q_dv_fault_m2ps3: float = 0.05
+    q_dw_fault_rad2ps3: float = 0.005
+    q_dv_rate_fault_m2ps5: float = 1.0
+    #: without fault states the only way to follow a fault is process noise on the pose:
+    #: once declared, x and y and theta take these (fault_states = false only)
+    q_xy_fault_m2ps: float = 0.1
+    q_theta_fault_rad2ps: float = 1e-2
+    #: on declaring a fault the fault states' sigmas are raised to at least these
+    dv_sigma_fault_mps: float = 0.2
+    dw_sigma_fault_radps: float = 0.05
+    dv_rate_sigma_fault_mps2: float = 0.5
+    #: back to nominal once the fault states' Wald statistic (2 dof) has stayed below
+    #: ``release_chi2`` for ``release_s``
+    release_chi2: float = 2.0
+    release_s: float = 2.0
+    q_bias_rad2ps3: float = 1e-8
+    #: prior sigma of the gyro bias
+    bias_sigma0_radps: float = 0.01
+    #: prior sigma of the fault states
+    dv_sigma0_mps: float = 0.01
+    dw_sigma0_radps: float = 0.005
+    #: pose sigmas assumed when the pose is the ideal true state (every tick)
+    ideal_sigma_xy_m: float = 3e-5
+    ideal_sigma_theta_rad: float = 3e-5
+    #: a pose whose innovation's chi^2 (3 dof) exceeds this is set aside as an outlier,
+    #: unless ``gate_max_rejects`` in a row were: then it is fused (a real jump)
+    gate_chi2: float = 40.0
+    gate_max_rejects: int = 3
+    #: how much history is kept for replay [s] (must exceed the pose latency)
+    history_s: float = 0.25
+    #: detection: target false-alarm rate of the statistical test [per hour]
+    false_alarms_per_hour: float = 0.01
+
+
+def _strict() -> ConfigDict:
+    """The same as :data:`wmr_hil.config.scenario.STRICT` (which imports this module)."""
+    return ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True, strict=True)
+
+
+class PoseModel(BaseModel):
+    model_config = _strict()
+    enabled: bool = True
+    rate_hz: Pos | None = None
+    latency_s: NonNeg | None = None
+    sigma_xy_m: NonNeg | None = None
+    sigma_theta_rad: NonNeg | None = None
+    outlier_probability: Prob | None = None
+    outlier_sigma_m: NonNeg | None = None
+    outlier_sigma_theta_rad: NonNeg | None = None
+
+
+class EncodersModel(BaseModel):
+    model_config = _strict()
+    counts_per_rev: Annotated[int, Field(ge=0, le=2 ** 40)] | None = None
+    noise_counts: NonNeg | None = None
+
+
+class GyroModel(BaseModel):
+    model_config = _strict()
+    enabled: bool = True
+    rate_hz: Pos | None = None
+    sigma_radps: NonNeg | None = None
+    bias_radps: float | None = None
+
+
+class SensorsModel(BaseModel):
+    model_config = _strict()
+    preset: str | None = None
+    seed: int | None = None
+    pose: PoseModel | None = None
+    encoders: EncodersModel | None = None
+    gyro: GyroModel | None = None
+
+
+def _est_fields() -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for f in fields(EstimatorSpec):
+        if f.type in ("bool", bool):
+            out[f.name] = (bool | None, None)
+        elif f.type in ("int", int):
+            out[f.name] = (Annotated[int, Field(ge=0)] | None, None)
+        else:
+            out[f.name] = (NonNeg | None, None)
+    return out
+
+
+def _estimator_model():
+    from pydantic import create_model
+    return create_model("EstimatorModel", __config__=_strict(), **_est_fields())
+
+
+EstimatorModel = _estimator_model()
+
+
+def _over(base: Any, model: BaseModel | None, cls: type, where: str, problems: list[str]) -> Any:
+    """``base`` (a dataclass or None) with the fields the table sets."""
+    if model is None:
+        return base
+    given = {k: v for k, v in model.model_dump().items() if v is not None and k != "enabled"}
+    if base is None:
+        need = [f.name for f in fields(cls)
+                if f.default is MISSING and f.default_factory is MISSING and f.name not in given]
+        if need:
+            problems.append(f"{where}: needs {', '.join(need)} (no preset gives one), missing")
+            return None
+        return cls(**given)
+    return replace(base, **given)
+
+
+def sensor_spec(model: SensorsModel | None, default_seed: int) -> tuple[SensorSpec, list[str]]:
+    """The scenario's sensors (``ideal`` without a table) and the problems found."""
+    problems: list[str] = []
+    if model is None:
+        return PRESETS["ideal"].with_seed(default_seed), problems
+    if model.preset is not None and model.preset not in PRESETS:
+        problems.append(f"sensors.preset: unknown '{model.preset}'; expected one of "
+                        f"{', '.join(PRESETS)}")
+        return PRESETS["ideal"], problems
+    seed = default_seed if model.seed is None else model.seed
+    base = PRESETS[model.preset] if model.preset else SensorSpec("custom", ideal=False)
+    if base.ideal:
+        extra = [k for k in ("pose", "encoders", "gyro") if getattr(model, k) is not None]
+        if extra:
+            problems.append(f"sensors.{extra[0]}: preset 'ideal' is the true state every tick "
+                            "and takes no sensor tables; use another preset or none")
+        return base.with_seed(seed), problems
+    pose = base.pose
+    if model.pose is not None and not model.pose.enabled:
+        pose = None
+    else:
+        pose = _over(pose, model.pose, PoseSourceSpec, "sensors.pose", problems)
+    enc = _over(base.encoders, model.encoders, EncoderSpec, "sensors.encoders", problems)
+    gyro = base.gyro
+    if model.gyro is not None and not model.gyro.enabled:
+        gyro = None
+    else:
+        gyro = _over(gyro, model.gyro, GyroSpec, "sensors.gyro", problems)
+    name = base.name if not any(getattr(model, k) for k in ("pose", "encoders", "gyro")) \
+        else f"{base.name}+custom" if model.preset else "custom"
+    spec = SensorSpec(name, pose, enc if enc is not None else EncoderSpec(), gyro, seed,
+                      ideal=False)
+    return spec, problems
+
+
+def estimator_spec(model: BaseModel | None) -> EstimatorSpec:
+    if model is None:
+        return EstimatorSpec()
+    given = {k: v for k, v in model.model_dump().items() if v is not None}
+    return replace(EstimatorSpec(), **given)
+
+
+def check_against_rate(spec: SensorSpec, est: EstimatorSpec, control_rate_hz: float) -> list[str]:
+    """Cross checks with the control rate: latency within the replay history, and
+    sensors no faster than the loop that reads them."""
+    probs = []
+    if spec.ideal:
+        return probs
+    if spec.pose is not None:
+        if spec.pose.latency_s >= est.history_s:
+            probs.append(f"sensors.pose.latency_s: must be < estimator.history_s "
+                         f"({est.history_s} s, the replay history), got {spec.pose.latency_s}")
+        if spec.pose.rate_hz > control_rate_hz:
+            probs.append(f"sensors.pose.rate_hz: must be <= control_rate_hz ({control_rate_hz}), "
+                         f"got {spec.pose.rate_hz}")
+    if spec.gyro is not None and spec.gyro.rate_hz > control_rate_hz:
+        probs.append(f"sensors.gyro.rate_hz: must be <= control_rate_hz ({control_rate_hz}), "
+                     f"got {spec.gyro.rate_hz}")
+    if not math.isfinite(est.false_alarms_per_hour) or est.false_alarms_per_hour <= 0:
+        probs.append(f"estimator.false_alarms_per_hour: must be > 0, got {est.false_alarms_per_hour}")
+    return probs
