@@ -1,7 +1,7 @@
 """Plant links that fail on purpose, for the campaign tests' failure campaign.
 
 Installed for the test's worker processes as a third-party link plugin (the
-``wmr_hil.seam.link`` entry-point group, through a ``.dist-info`` folder on their path), just
+``wmr_hil.link`` entry-point group, through a ``.dist-info`` folder on their path), just
 as a user's own plant would be:
 
 - ``test_raise``: raises a RuntimeError at its 100th exchange (a bug in a plant model);
@@ -44,7 +44,7 @@ class SegfaultLink(_Failing):
         ctypes.string_at(0)  # SIGSEGV: the process dies here
 
 
-ENTRY_POINTS = """[wmr_hil.seam.link]
+ENTRY_POINTS = """[wmr_hil.link]
 test_raise = campaign_plants:RaisingLink
 test_segfault = campaign_plants:SegfaultLink
 """

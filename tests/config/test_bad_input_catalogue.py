@@ -393,7 +393,7 @@ REAL = [
                                             "json-parent", "zenoh-node-json", "can-node-json"])
 def test_real_process_bad_input_has_no_traceback(tree, argv):
     args = [a.replace("{T}", str(tree)) for a in argv]
-    p = subprocess.run([sys.executable, "-m", "wmr_hil.cli.main", *args], capture_output=True,
+    p = subprocess.run([sys.executable, "-m", "wmr_hil.cli", *args], capture_output=True,
                        text=True, timeout=120)
     assert p.returncode == 2, p.stderr
     assert "Traceback" not in p.stderr and p.stderr.strip(), p.stderr
@@ -416,7 +416,7 @@ def test_a_really_unreadable_file_as_an_unprivileged_user(tmp_path, where):
         if where == "unreadable-file":
             inner.chmod(0o755)
         p = subprocess.run(["setpriv", "--reuid=65534", "--regid=65534", "--clear-groups",
-                            sys.executable, "-m", "wmr_hil.cli.main", "validate", str(f)],
+                            sys.executable, "-m", "wmr_hil.cli", "validate", str(f)],
                            capture_output=True, text=True, timeout=120,
                            env=dict(os.environ, HOME=str(base)))
     finally:

@@ -52,7 +52,7 @@ def rows(csv: Path) -> int:
 # -- the zenoh plant node, started by a run ----------------------------------------------------
 
 def start_zenoh_run(tmp: Path, realtime: bool = False) -> tuple[subprocess.Popen, Path]:
-    args = [sys.executable, "-m", "wmr_hil.cli.main", "run", "case2", "--plant", "zenoh",
+    args = [sys.executable, "-m", "wmr_hil.cli", "run", "case2", "--plant", "zenoh",
             "--record", str(tmp)]
     if realtime:
         args += ["--realtime", "--duration", "30"]
@@ -166,7 +166,7 @@ def test_can_link_node_process_on_vcan0(tmp_path, order, profile):
     text = text.replace('interface = "virtual"', 'interface = "socketcan"')
     text = text.replace('node = "thread"', 'node = "process"').replace('plant = "fmu"', 'plant = "reference"')
     cfg.write_text(text)
-    p = subprocess.Popen([sys.executable, "-m", "wmr_hil.cli.main", "run", "case2", "--plant", "can",
+    p = subprocess.Popen([sys.executable, "-m", "wmr_hil.cli", "run", "case2", "--plant", "can",
                           "--link-config", str(cfg), "--record", str(tmp_path)],
                          stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     csv = tmp_path / "case2_ftc_can.csv"

@@ -50,7 +50,7 @@ def rows(csv: Path) -> int:
 
 def start(args: list[str], tmp: Path) -> tuple[subprocess.Popen, Path]:
     rec = tmp / "rec"
-    p = subprocess.Popen([sys.executable, "-m", "wmr_hil.cli.main", *args, "--record", str(rec),
+    p = subprocess.Popen([sys.executable, "-m", "wmr_hil.cli", *args, "--record", str(rec),
                           "--json", str(tmp / "out.json")],
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     return p, rec
@@ -135,7 +135,7 @@ def test_signal_stops_compare_and_keeps_what_was_done(tmp_path, sig):
 
 def test_signal_during_set_up_stops_at_once(tmp_path):
     """SIGTERM while the zenoh node is being started: no run, the node gone, exit 1."""
-    p = subprocess.Popen([sys.executable, "-m", "wmr_hil.cli.main", "run", "case2", "--plant",
+    p = subprocess.Popen([sys.executable, "-m", "wmr_hil.cli", "run", "case2", "--plant",
                           "zenoh", "--json", str(tmp_path / "out.json")],
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 60

@@ -7,7 +7,7 @@ end; other code can call :meth:`publish` with plain floats and dicts. Messages a
 
 The transport is found by name, like a link (:func:`wmr_hil.seam.link.resolve_named`): the
 built-in ``zenoh`` publisher is imported only when one is created, and a third party adds
-another through the ``wmr_hil.run.telemetry`` entry-point group. A transport class takes
+another through the ``wmr_hil.telemetry`` entry-point group. A transport class takes
 ``(session_config, robot_id, every_n_ticks, listen=, connect=)`` and offers ``publish``,
 ``send``, ``close``, ``published``, ``endpoint`` and ``key``.
 """
@@ -25,7 +25,7 @@ BUILTIN_TELEMETRY: dict[str, str] = {
 }
 
 #: Third parties add telemetry transports through this entry-point group.
-ENTRY_POINT_GROUP = "wmr_hil.run.telemetry"
+ENTRY_POINT_GROUP = "wmr_hil.telemetry"
 
 
 def telemetry_class(name: str) -> type:

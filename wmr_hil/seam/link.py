@@ -31,7 +31,7 @@ BUILTIN_LINKS: dict[str, str] = {
 }
 
 #: Third parties add links through this entry-point group.
-ENTRY_POINT_GROUP = "wmr_hil.seam.link"
+ENTRY_POINT_GROUP = "wmr_hil.link"
 
 
 class Link(ABC):

@@ -41,7 +41,7 @@ def _run(link, duration_s=2.0, fault_s=1.0):
 
 
 def _node_cmd(*extra: str) -> list[str]:
-    return [sys.executable, "-m", "wmr_hil.cli.main", "bridge", "can", "--interface", "socketcan",
+    return [sys.executable, "-m", "wmr_hil.cli", "bridge", "can", "--interface", "socketcan",
             "--channel", "vcan0", "--plant", "reference",
             "--initial-json", json.dumps(asdict(InitialState())), "--duration", "300", *extra]
 

@@ -45,7 +45,7 @@ def _run(link, duration_s=0.3, fault_s=0.15):
 
 
 def _sim_cmd(profile: str, cfg, *extra: str) -> list[str]:
-    return [sys.executable, "-m", "wmr_hil.cli.main", "bridge", profile, "--link-config", str(cfg),
+    return [sys.executable, "-m", "wmr_hil.cli", "bridge", profile, "--link-config", str(cfg),
             "--interface", "socketcan", "--channel", "vcan0", "--plant", "reference",
             "--initial-json", json.dumps(asdict(InitialState())), "--duration", "300", *extra]
 
