@@ -122,8 +122,15 @@ def test_wheel_in_a_fresh_venv_runs_the_main_job_from_an_empty_folder(wheel, tmp
     assert (work / "rec" / "case1_ftc_can.mcap").stat().st_size > 0
 
 
-def test_python_m_bridges_still_works_in_the_repository():
-    for mod in ("bridges.can", "bridges.zenoh"):
-        r = subprocess.run([sys.executable, "-m", mod, "--help"], cwd=ROOT, capture_output=True,
-                           text=True, timeout=120)
-        assert r.returncode == 0, r.stderr
+def test_python_m_wmr_hil_bridges_runs_the_nodes_from_the_repository_and_elsewhere(tmp_path):
+    # one import name: the nodes run as wmr_hil.bridges.<x> from the checkout and from any
+    # folder (tests/test_layout.py checks nothing runs or imports them as bridges.<x>)
+    for cwd in (ROOT, tmp_path):
+        for mod in ("wmr_hil.bridges.can", "wmr_hil.bridges.zenoh"):
+            r = subprocess.run([sys.executable, "-m", mod, "--help"], cwd=cwd, capture_output=True,
+                               text=True, timeout=120)
+            assert r.returncode == 0 and "usage" in r.stdout, r.stderr
+    # outside the checkout, the folder name is not a package of its own
+    r = subprocess.run([sys.executable, "-c", "import importlib.util as u; print(u.find_spec('bridges'))"],
+                       cwd=tmp_path, capture_output=True, text=True, timeout=60, check=True)
+    assert r.stdout.strip() == "None"
