@@ -20,10 +20,18 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+from benchutil import Rounds, machine_state, median  # noqa: E402
+
 from wmr_hil.config.scenario import load_scenario  # noqa: E402
 from wmr_hil.control.controllers import Controller  # noqa: E402
 from wmr_hil.seam.reference import ReferencePlantLink  # noqa: E402
 from wmr_hil.run.runner import run_scenario  # noqa: E402
+
+
+#: the Controller methods compared per tick (the first is the baseline of the ratios)
+COMPARE = ("update",)
 
 
 def pct(xs: list[int], q: float) -> float:
@@ -31,10 +39,12 @@ def pct(xs: list[int], q: float) -> float:
     return xs[min(len(xs) - 1, int(q * len(xs)))] / 1e3
 
 
-def per_tick(sc, name: str) -> tuple[float, float, float, float]:
-    """(median, p99) of controller.update and (median, p99) of the plant step, in us."""
+def per_tick(sc, name: str, method: str = "update") -> tuple[float, float, float, float]:
+    """(median, p99) of controller.update and (median, p99) of the plant step, in us.
+    ``method``: the Controller method timed (``update``, or another one to compare)."""
     link = ReferencePlantLink(sc.robot, sc.initial, sc.rk4_step_s)
     ctrl = Controller(sc.controller(name), sc.trajectory, sc.dt_s)
+    update = getattr(ctrl, method)
     dt = sc.dt_s
     m = link.start()
     n = int(round(sc.duration_s / dt))
@@ -44,7 +54,7 @@ def per_tick(sc, name: str) -> tuple[float, float, float, float]:
     for k in range(n):
         t = k * dt
         t0 = clock()
-        tl, tr = ctrl.update(m, t, dt)
+        tl, tr = update(m, t, dt)
         t1 = clock()
         for e in entries:
             link.set_plant_input(e.channel, e.value_at(t))
@@ -72,6 +82,11 @@ def timer_baseline(n: int = 40000) -> tuple[float, float]:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=3, help="whole-run repetitions (best is kept)")
+    ap.add_argument("--rounds", type=int, default=5,
+                    help="alternating rounds of the per-tick comparison of Controller methods")
+    ap.add_argument("--compare", default=",".join(COMPARE),
+                    help="Controller methods timed per tick in alternating rounds (comma list; "
+                         "those the class lacks are skipped)")
     args = ap.parse_args()
     sc = load_scenario(ROOT / "configs/scenarios/case2.toml")
     b50, b99 = timer_baseline()
@@ -84,6 +99,20 @@ def main() -> int:
         plant = (p50, p99)
         print(f"{'controller ' + name:<28}{c50:>9.2f}{c99:>9.2f}")
     print(f"{'reference plant RK4 step':<28}{plant[0]:>9.2f}{plant[1]:>9.2f}")
+    methods = [x for x in args.compare.split(",") if x and hasattr(Controller, x)]
+    if len(methods) > 1 and args.rounds > 0:
+        rounds = Rounds()
+        for _ in range(args.rounds):
+            for name in ("pid", "ipid", "ftc"):
+                for meth in methods:
+                    rounds.add(f"{name} {meth}", per_tick(sc, name, meth)[0])
+        print(f"\nper-tick median of each round, methods alternating, {machine_state()}:")
+        rounds.table([(f"{n} {m}", f"controller {n} Controller.{m}")
+                      for n in ("pid", "ipid", "ftc") for m in methods])
+        for name in ("pid", "ipid", "ftc"):
+            for meth in methods[1:]:
+                ratio = median(rounds.data[f"{name} {meth}"]) / median(rounds.data[f"{name} {methods[0]}"])
+                print(f"  {name}: {meth} / {methods[0]} = {ratio:.3f} (medians over the rounds)")
     print(f"\nwhole case 2 run, {sc.duration_s:.0f} s simulated at {1 / sc.dt_s:.0f} Hz "
           f"({int(round(sc.duration_s / sc.dt_s))} ticks), reference plant, no recording:")
     print(f"{'controller':<12}{'best [s]':>10}{'median [s]':>12}{'x real time':>13}")

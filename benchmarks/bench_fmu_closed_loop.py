@@ -10,7 +10,7 @@ microseconds per 1 ms step:
   - the closed loop ``wmr_hil.run.runner.run_scenario(case2, <controller>, plant=fmu)`` for
     ``pid`` and ``ftc``: controller (and observer), fault layer driving the plant channels,
     metrics, isolation, the FMU exchange, as ``wmr-hil compare`` runs it;
-  - the same on the plain paths the fast ones stand in for (``Controller.update_composed``,
+  - the same on the plain paths the fast ones stand in for (``Circle.sample``,
     ``FmuExchange.exchange_prototyped``: the code before them, the same results), so the
     fast paths' gain is a same-run ratio too;
   - the same with ``--record`` (a CSV row per tick), unless ``--no-record``.
@@ -52,17 +52,17 @@ PLANT_CONFIG = {"2.0": "wmr_plant_fmi2", "3.0": "wmr_plant_fmi3"}
 
 @contextlib.contextmanager
 def plain_paths():
-    """The tick's plain code in place of its fast paths: ``Controller.update_composed``
-    (the parts called one by one) and ``FmuExchange.exchange_prototyped`` (prototyped
-    ctypes calls): the code before the fast paths, same results (tests/test_tick_fastpath.py)."""
+    """The tick's plain code in place of its fast paths: ``Circle.sample`` for the
+    circle's ``sampler`` and ``FmuExchange.exchange_prototyped`` (prototyped ctypes
+    calls): the code before the fast paths, same results (tests/run/test_tick_fastpath.py)."""
     from wmr_hil.bridges.fmu.exchange import FmuExchange
-    from wmr_hil.control.controllers import Controller
-    saved = Controller.update, FmuExchange.exchange
-    Controller.update, FmuExchange.exchange = Controller.update_composed, FmuExchange.exchange_prototyped
+    from wmr_hil.control.trajectories import Circle
+    saved = Circle.sampler, FmuExchange.exchange
+    Circle.sampler, FmuExchange.exchange = (lambda self: self.sample), FmuExchange.exchange_prototyped
     try:
         yield
     finally:
-        Controller.update, FmuExchange.exchange = saved
+        Circle.sampler, FmuExchange.exchange = saved
 
 
 def closed_loop_us(sc, fmi: str, controller: str, steps: int, record: bool,

@@ -65,12 +65,14 @@ def test_estimator_exact_for_constant_F(N):
     rng = random.Random(1)
     y = [0.3, -0.1]
     for k in range(5 * N + 300):
-        est.push_y(tuple(y))
+        F_hat = est.push_y(*y)
         if est.ready:
-            assert est.estimate(0) == pytest.approx(F[0], abs=1e-8)
-            assert est.estimate(1) == pytest.approx(F[1], abs=1e-8)
+            assert F_hat[0] == pytest.approx(F[0], abs=1e-8)
+            assert F_hat[1] == pytest.approx(F[1], abs=1e-8)
+        else:
+            assert F_hat == (0.0, 0.0)
         w = (rng.uniform(-5, 5), 3 * math.sin(0.01 * k))
-        est.push_w(w)
+        est.push_w(*w)
         y = [y[c] + h * (F[c] + w[c]) for c in range(2)]
     assert est.ready
 
@@ -78,24 +80,27 @@ def test_estimator_exact_for_constant_F(N):
 def test_estimator_sliding_moments_equal_direct_sum():
     """O(1) sliding update and its periodic resync agree with the direct formula."""
     N, h = 7, 1e-3
-    est = AlgebraicFEstimator(N, h, channels=1)
+    est = AlgebraicFEstimator(N, h)
     rng = random.Random(3)
-    ys, ws = [], []
+    ys, ws = ([], []), ([], [])
     for k in range(64 * N * 2 + 13):
-        yk = rng.uniform(-1, 1)
-        ys.append(yk)
-        est.push_y((yk,))
-        if len(ys) > N and len(ws) >= N:
-            yw, ww = ys[-(N + 1):], ws[-N:]
-            L = N * h
-            iy = sum((h * (N - 2 * j)) * yw[j] * (h / 2 if j in (0, N) else h) for j in range(N + 1))
-            iy += h * h / 3 * (yw[N] - yw[0])  # exact for y linear between samples
-            iw = sum(ww[i] * (L * ((i + 1) ** 2 - i ** 2) * h * h / 2 - ((i + 1) ** 3 - i ** 3) * h ** 3 / 3)
-                     for i in range(N))
-            assert est.estimate(0) == pytest.approx(-6 / L ** 3 * (iy + iw), rel=1e-9, abs=1e-9)
-        wk = rng.uniform(-3, 3)
-        ws.append(wk)
-        est.push_w((wk,))
+        yk = (rng.uniform(-1, 1), rng.uniform(-2, 2))
+        for c in range(2):
+            ys[c].append(yk[c])
+        F_hat = est.push_y(*yk)
+        if len(ys[0]) > N and len(ws[0]) >= N:
+            for c in range(2):
+                yw, ww = ys[c][-(N + 1):], ws[c][-N:]
+                L = N * h
+                iy = sum((h * (N - 2 * j)) * yw[j] * (h / 2 if j in (0, N) else h) for j in range(N + 1))
+                iy += h * h / 3 * (yw[N] - yw[0])  # exact for y linear between samples
+                iw = sum(ww[i] * (L * ((i + 1) ** 2 - i ** 2) * h * h / 2 - ((i + 1) ** 3 - i ** 3) * h ** 3 / 3)
+                         for i in range(N))
+                assert F_hat[c] == pytest.approx(-6 / L ** 3 * (iy + iw), rel=1e-9, abs=1e-9)
+        wk = (rng.uniform(-3, 3), rng.uniform(-1, 1))
+        for c in range(2):
+            ws[c].append(wk[c])
+        est.push_w(*wk)
 
 
 def test_ipid_rejects_unknown_F_with_feedforward():

@@ -1,8 +1,9 @@
 """The tick's fast paths against the plain code they stand in for, bit for bit.
 
-- ``Controller.update`` (the outer law, observer, inner loop and F estimator written out
-  flat on locals, the circle's reference from ``Circle.sampler``) against
-  ``Controller.update_composed`` (the same parts called one by one, ``traj.sample``);
+- ``Controller.update`` with the circle's reference from ``Circle.sampler`` (its constants
+  resolved once) against the same update on ``Circle.sample``; the controller's stale and
+  out-of-order branches against :func:`_reference_update`, the tick written as the
+  specification (the parts called one by one on named fields);
 - the FMU link's ``exchange`` (unprototyped ctypes calls on arguments converted once, the
   identity mapping's measurement from one unpack) against ``exchange_prototyped`` (the
   prototyped calls, the measurement built field by field).
@@ -24,6 +25,46 @@ from wmr_hil.control.controllers import Controller
 from wmr_hil.run.runner import run_scenario
 from wmr_hil.control.signals import Measurement
 from wmr_hil.control.trajectories import Circle, FigureEight
+
+
+def _plain_sampler(self):
+    return self.sample
+
+
+def _reference_update(c, m, t, dt):
+    """The controller's tick as its specification: the parts (observer, outer law, inner
+    loop) called one by one on the measurement's named fields and ``traj.sample``."""
+    ref = c.traj.sample(t)
+    c.ref = ref
+    x, y, th, v, w = m.x_m, m.y_m, m.theta_rad, m.v_mps, m.omega_radps
+    dv, dw = c.dv_hat, c.dw_hat
+    fresh = m.t_s > c._mt
+    if fresh:
+        c._mt = m.t_s
+        mp = c._meas_pose
+        if mp is not None and (x, y, th) == mp and (v != 0.0 or w != 0.0):
+            fresh = False
+        else:
+            c._meas_pose = (x, y, th)
+    if fresh:
+        c._pose = (x, y, th)
+        if c.obs is not None:
+            dv, dw = c.obs.update(x, y, th, ref, v, w, t - c._obs_t if c.obs.started else dt)
+            c._obs_t = t
+    else:
+        c.stale_ticks += 1
+        px, py, pth = c._pose if c._pose is not None else (x, y, th)
+        x = px + (v - dv) * math.cos(pth) * dt
+        y = py + (v - dv) * math.sin(pth) * dt
+        th = pth + (w - dw) * dt
+        c._pose = (x, y, th)
+    v_cmd, w_cmd, v_cmd_d, w_cmd_d = c.outer.update(x, y, th, ref, v - dv, w - dw)
+    v_ref, w_ref = v_cmd + dv, w_cmd + dw
+    tl, tr = c.inner.update(v_ref, w_ref, v_cmd_d, w_cmd_d, v, w, dt)
+    c.v_cmd, c.w_cmd, c.v_ref, c.w_ref = v_cmd, w_cmd, v_ref, w_ref
+    c.dv_hat, c.dw_hat = dv, dw
+    c.tau_l, c.tau_r = tl, tr
+    return tl, tr
 
 
 def _state(c):
@@ -71,11 +112,11 @@ PLANTS = [("reference", None), ("fmu", {"plant_config": "wmr_plant_fmi2"}),
 @pytest.mark.parametrize("case", ["case1", "case2"])
 def test_fast_tick_equals_plain_tick(request, monkeypatch, case, controller, plant, opts):
     sc = request.getfixturevalue(case)
-    assert Controller.update is not Controller.update_composed
+    assert Circle.sampler is not Circle.sample
     assert FmuExchange.exchange is not FmuExchange.exchange_prototyped
     fast = _run(sc, controller, plant, opts)
     with monkeypatch.context() as mp:
-        mp.setattr(Controller, "update", Controller.update_composed)
+        mp.setattr(Circle, "sampler", _plain_sampler)
         mp.setattr(FmuExchange, "exchange", FmuExchange.exchange_prototyped)
         plain = _run(sc, controller, plant, opts)
     _assert_same(fast, plain)
@@ -88,7 +129,7 @@ def _specs(case1):
 @pytest.mark.parametrize("traj", [Circle(radius_m=3.0, rate_radps=-0.4, phase_rad=0.7,
                                          center_x_m=1.0, center_y_m=-2.0), FigureEight()],
                          ids=["circle", "figure8"])
-def test_stale_and_out_of_order_measurements_same_as_composed(case1, traj):
+def test_stale_and_out_of_order_measurements_same_as_specified(case1, traj):
     """Held poses while the wheels turn, repeated and older time stamps, uneven ticks:
     the dead-reckoning and observer-hold branches, and the observer's variable step."""
     rng = random.Random(7)
@@ -115,7 +156,7 @@ def test_stale_and_out_of_order_measurements_same_as_composed(case1, traj):
                 m = Measurement(t_m, x, y, th, v, w, 0.0, 0.0)
             last = m
             a = fast.update(m, t, dt)
-            b = plain.update_composed(m, t, dt)
+            b = _reference_update(plain, m, t, dt)
             assert a == b and _state(fast) == _state(plain), (spec.name, k)
             # crude unicycle with a lossy wheel, driven by the torques
             v += (a[0] + a[1]) * 0.5 * dt - 0.001 * v

@@ -58,75 +58,110 @@ class AlgebraicFEstimator:
     between samples; both integrals are evaluated exactly for that, so the estimate is
     exact to rounding for constant F. Sliding moments keep it O(1) per tick.
 
-    Two channels are estimated at once (v and omega).
+    Two channels are estimated at once (v and omega): ``push_y(v, omega)`` returns both
+    estimates, ``push_w(a_v, a_omega)`` adds the applied accelerations.
     """
 
     __slots__ = ("N", "h", "ys", "ws", "n_y", "n_w", "head_y", "head_w",
                  "P0", "P1", "Q0", "Q1", "Q2", "ticks", "_cy", "_cw", "_scale",
                  "_resync")
 
-    def __init__(self, window_samples: int, dt_s: float, channels: int = 2):
+    def __init__(self, window_samples: int, dt_s: float):
         if window_samples < 2:
             raise ValueError(f"estimator window: must be >= 2 samples, got {window_samples}")
         N = self.N = int(window_samples)
         self.h = dt_s
-        self.ys = [[0.0] * (N + 1) for _ in range(channels)]
-        self.ws = [[0.0] * N for _ in range(channels)]
+        self.ys = [[0.0] * (N + 1) for _ in range(2)]
+        self.ws = [[0.0] * N for _ in range(2)]
         self.n_y = self.n_w = 0
         self.head_y = self.head_w = 0  # index of the oldest sample in each ring
-        self.P0 = [0.0] * channels
-        self.P1 = [0.0] * channels
-        self.Q0 = [0.0] * channels
-        self.Q1 = [0.0] * channels
-        self.Q2 = [0.0] * channels
+        self.P0 = [0.0, 0.0]
+        self.P1 = [0.0, 0.0]
+        self.Q0 = [0.0, 0.0]
+        self.Q1 = [0.0, 0.0]
+        self.Q2 = [0.0, 0.0]
         self.ticks = 0
         self._cy = 0.5 * N + 1.0 / 3.0
         self._cw = 0.5 * N - 1.0 / 3.0
         self._scale = -6.0 / N ** 3
         self._resync = 64 * N  # recompute the moments from scratch this often (drift)
 
-    def push_y(self, values: tuple[float, ...]) -> None:
+    def push_y(self, y0: float, y1: float) -> tuple[float, float]:
+        """The outputs (v, omega) of this tick -> both channels' F_hat over the window
+        ending with them (0, 0 until the window is full)."""
         N = self.N
+        P0 = self.P0
+        P1 = self.P1
+        ya, yb = self.ys
         if self.n_y <= N:  # filling
             j = self.n_y
-            for c, y in enumerate(values):
-                self.ys[c][j] = y
-                self.P0[c] += y
-                self.P1[c] += j * y
-            self.n_y += 1
-            return
-        head = self.head_y
-        P0, P1 = self.P0, self.P1
-        for c, y in enumerate(values):
-            buf = self.ys[c]
-            p0 = P0[c] - buf[head]
-            P1[c] = P1[c] - p0 + N * y
-            P0[c] = p0 + y
-            buf[head] = y
-        self.head_y = head + 1 if head < N else 0
+            ya[j] = y0
+            P0[0] += y0
+            P1[0] += j * y0
+            yb[j] = y1
+            P0[1] += y1
+            P1[1] += j * y1
+            self.n_y = j + 1
+        else:
+            head = self.head_y
+            p0 = P0[0] - ya[head]
+            P1[0] = P1[0] - p0 + N * y0
+            P0[0] = p0 + y0
+            ya[head] = y0
+            p0 = P0[1] - yb[head]
+            P1[1] = P1[1] - p0 + N * y1
+            P0[1] = p0 + y1
+            yb[head] = y1
+            self.head_y = head + 1 if head < N else 0
+        if not (self.n_y > N and self.n_w >= N):
+            return 0.0, 0.0
+        hy = self.head_y
+        cy = self._cy
+        cw = self._cw
+        Q0 = self.Q0
+        Q1 = self.Q1
+        Q2 = self.Q2
+        inv_h = 1.0 / self.h
+        sc = self._scale
+        n1 = N - 1
+        return (sc * ((N * P0[0] - 2.0 * P1[0] + cy * (ya[hy - 1] - ya[hy])) * inv_h
+                      - Q2[0] + n1 * Q1[0] + cw * Q0[0]),
+                sc * ((N * P0[1] - 2.0 * P1[1] + cy * (yb[hy - 1] - yb[hy])) * inv_h
+                      - Q2[1] + n1 * Q1[1] + cw * Q0[1]))
 
-    def push_w(self, values: tuple[float, ...]) -> None:
+    def push_w(self, w0: float, w1: float) -> None:
+        """The nominal accelerations (a_v, a_omega) the applied torques give, this tick."""
         N = self.N
-        if self.n_w < N:
+        Q0 = self.Q0
+        Q1 = self.Q1
+        Q2 = self.Q2
+        wa, wb = self.ws
+        if self.n_w < N:  # filling
             i = self.n_w
-            for c, w in enumerate(values):
-                self.ws[c][i] = w
-                self.Q0[c] += w
-                self.Q1[c] += i * w
-                self.Q2[c] += i * i * w
-            self.n_w += 1
+            wa[i] = w0
+            Q0[0] += w0
+            Q1[0] += i * w0
+            Q2[0] += i * i * w0
+            wb[i] = w1
+            Q0[1] += w1
+            Q1[1] += i * w1
+            Q2[1] += i * i * w1
+            self.n_w = i + 1
             return
         head = self.head_w
         n1 = N - 1
-        Q0, Q1, Q2 = self.Q0, self.Q1, self.Q2
-        for c, w in enumerate(values):
-            buf = self.ws[c]
-            q0 = Q0[c] - buf[head]
-            q1 = Q1[c]
-            Q2[c] = Q2[c] - 2.0 * q1 + q0 + n1 * n1 * w
-            Q1[c] = q1 - q0 + n1 * w
-            Q0[c] = q0 + w
-            buf[head] = w
+        q0 = Q0[0] - wa[head]
+        q1 = Q1[0]
+        Q2[0] = Q2[0] - 2.0 * q1 + q0 + n1 * n1 * w0
+        Q1[0] = q1 - q0 + n1 * w0
+        Q0[0] = q0 + w0
+        wa[head] = w0
+        q0 = Q0[1] - wb[head]
+        q1 = Q1[1]
+        Q2[1] = Q2[1] - 2.0 * q1 + q0 + n1 * n1 * w1
+        Q1[1] = q1 - q0 + n1 * w1
+        Q0[1] = q0 + w1
+        wb[head] = w1
         self.head_w = head + 1 if head < n1 else 0
         self.ticks += 1
         if self.ticks % self._resync == 0:
@@ -134,7 +169,7 @@ class AlgebraicFEstimator:
 
     def _recompute(self) -> None:
         N = self.N
-        for c in range(len(self.P0)):
+        for c in range(2):
             ys, ws = self.ys[c], self.ws[c]
             p0 = p1 = 0.0
             for j in range(N + 1):
@@ -153,32 +188,6 @@ class AlgebraicFEstimator:
     @property
     def ready(self) -> bool:
         return self.n_y > self.N and self.n_w >= self.N
-
-    def estimate2(self) -> tuple[float, float]:
-        """Both channels' F_hat at once (the tick's path)."""
-        if not (self.n_y > self.N and self.n_w >= self.N):
-            return 0.0, 0.0
-        N, hy, cy, cw, P0, P1, Q0, Q1, Q2 = (self.N, self.head_y, self._cy, self._cw, self.P0,
-                                             self.P1, self.Q0, self.Q1, self.Q2)
-        ya, yb = self.ys
-        inv_h, sc, n1 = 1.0 / self.h, self._scale, N - 1
-        fa = sc * ((N * P0[0] - 2.0 * P1[0] + cy * (ya[hy - 1] - ya[hy])) * inv_h
-                   - Q2[0] + n1 * Q1[0] + cw * Q0[0])
-        fb = sc * ((N * P0[1] - 2.0 * P1[1] + cy * (yb[hy - 1] - yb[hy])) * inv_h
-                   - Q2[1] + n1 * Q1[1] + cw * Q0[1])
-        return fa, fb
-
-    def estimate(self, c: int) -> float:
-        """F_hat of channel ``c`` over the current window (0 until the window is full)."""
-        if not (self.n_y > self.N and self.n_w >= self.N):
-            return 0.0
-        N = self.N
-        ys = self.ys[c]
-        y_old = ys[self.head_y]
-        y_new = ys[self.head_y - 1]  # the newest is just before the oldest in the ring
-        iy = N * self.P0[c] - 2.0 * self.P1[c] + self._cy * (y_new - y_old)
-        iw = -self.Q2[c] + (N - 1) * self.Q1[c] + self._cw * self.Q0[c]
-        return self._scale * (iy / self.h + iw)
 
 
 class InnerLoop:
@@ -214,18 +223,21 @@ class InnerLoop:
         else:
             de_v = (e_v - self.e_v_prev) / dt
             de_w = (e_w - self.e_w_prev) / dt
-        self.e_v_prev, self.e_w_prev = e_v, e_w
+        self.e_v_prev = e_v
+        self.e_w_prev = e_w
         a_v = self.kp_v * e_v + self.ki_v * self.int_v + self.kd_v * de_v
         a_w = self.kp_w * e_w + self.ki_w * self.int_w + self.kd_w * de_w
         est = self.est
-        if self.model_free:
-            est.push_y((v, w))
-            F_v, F_w = est.estimate2()
-            self.F_v, self.F_w = F_v, F_w
+        mf = self.model_free
+        if mf:
+            F_v, F_w = est.push_y(v, w)
+            self.F_v = F_v
+            self.F_w = F_w
             a_v += v_ref_d - F_v
             a_w += w_ref_d - F_w
         tl, tr, av_ach, aw_ach = self.A.torques(a_v, a_w)
-        self.a_v, self.a_w = a_v, a_w
+        self.a_v = a_v
+        self.a_w = a_w
         # anti-windup: integrate unless saturated in the direction the error pushes
         ex_v = a_v - av_ach
         if not (ex_v * e_v > 0.0 and abs(ex_v) > 1e-12):
@@ -233,8 +245,8 @@ class InnerLoop:
         ex_w = a_w - aw_ach
         if not (ex_w * e_w > 0.0 and abs(ex_w) > 1e-12):
             self.int_w += e_w * dt
-        if self.model_free:
-            est.push_w((av_ach, aw_ach))
+        if mf:
+            est.push_w(av_ach, aw_ach)
         return tl, tr
 
     def lyapunov(self) -> float:

@@ -24,12 +24,14 @@ import math
 
 from wmr_hil.control.trajectories import RefSample
 
+_PI = math.pi
 _TWO_PI = 2.0 * math.pi
+_cos, _sin, _exp = math.cos, math.sin, math.exp
 
 
 def wrap_pi(a: float) -> float:
     """Wrap an angle to [-pi, pi)."""
-    return (a + math.pi) % _TWO_PI - math.pi
+    return (a + _PI) % _TWO_PI - _PI
 
 
 class FaultObserver:
@@ -51,29 +53,38 @@ class FaultObserver:
         """Measured pose and wheel-side [v, omega] ``dt`` after the previous update ->
         (Delta_v_hat, Delta_omega_hat). ``c, s``: cos and sin of ``th`` if known."""
         if c is None:
-            c, s = math.cos(th), math.sin(th)
-        dx, dy = ref.x_m - x, ref.y_m - y
+            c, s = _cos(th), _sin(th)
+        rx, ry, rth, _, _, _, _, vr, wr, _ = ref
+        dx = rx - x
+        dy = ry - y
         xe = c * dx + s * dy                     # eq. (19)
         ye = -s * dx + c * dy
-        te = wrap_pi(ref.theta_rad - th)
-        vr, wr = ref.v_mps, ref.omega_radps
+        te = (rth - th + _PI) % _TWO_PI - _PI    # wrap_pi, inlined
         # fault-free rates of x_e and th_e (first and third rows of f + g u)
-        rate_x = vr * math.cos(te) - v + ye * w
+        rate_x = vr * _cos(te) - v + ye * w
         rate_t = wr - w
         if self.started:
             if dt != self._gain_dt:
                 # exact for a constant fault over the step (k dt to first order), and
                 # stable for any step, e.g. after samples were lost
                 self._gain_dt = dt
-                self._gain = 1.0 - math.exp(-self.k * dt)
+                self._gain = 1.0 - _exp(-self.k * dt)
             g = self._gain
-            dv, dw = self.dv, self.dw
+            dv = self.dv
+            dw = self.dw
             # the fault each row saw over the step, minus the current estimate
             res_x = (xe - self.xe) / dt - 0.5 * (rate_x + self.rate_x) - (dv - self.ye * dw)
-            res_t = wrap_pi(te - self.te) / dt - 0.5 * (rate_t + self.rate_t) - dw
-            self.dv = dv + g * res_x
-            self.dw = dw + g * res_t
-        self.started = True
-        self.xe, self.ye, self.te = xe, ye, te
-        self.rate_x, self.rate_t = rate_x, rate_t
-        return self.dv, self.dw
+            res_t = (te - self.te + _PI) % _TWO_PI - _PI
+            res_t = res_t / dt - 0.5 * (rate_t + self.rate_t) - dw
+            self.dv = dv = dv + g * res_x
+            self.dw = dw = dw + g * res_t
+        else:
+            self.started = True
+            dv = self.dv
+            dw = self.dw
+        self.xe = xe
+        self.ye = ye
+        self.te = te
+        self.rate_x = rate_x
+        self.rate_t = rate_t
+        return dv, dw

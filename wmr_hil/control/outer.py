@@ -20,6 +20,8 @@ import math
 
 from wmr_hil.control.trajectories import RefSample
 
+_cos, _sin = math.cos, math.sin
+
 
 class LookAheadTracker:
     __slots__ = ("k1", "k2", "dl", "v_max", "w_max", "e1x", "e1y")
@@ -35,21 +37,25 @@ class LookAheadTracker:
                s: float | None = None) -> tuple[float, float, float, float]:
         """Return (v_cmd, omega_cmd, v_cmd', omega_cmd'); units m/s, rad/s, m/s², rad/s².
         ``c, s``: cos and sin of ``th`` if the caller has them."""
-        dl, k1, k2 = self.dl, self.k1, self.k2
+        dl = self.dl
+        k1 = self.k1
+        k2 = self.k2
         if c is None:
-            c, s = math.cos(th), math.sin(th)
-        cd, sd = math.cos(ref.theta_rad), math.sin(ref.theta_rad)
-        wd, wdd = ref.omega_radps, ref.omega_dot_radps2
+            c, s = _cos(th), _sin(th)
+        rx, ry, rth, rxd, ryd, rxdd, rydd, _, wd, wdd = ref
+        cd = _cos(rth)
+        sd = _sin(rth)
         # desired look-ahead point and its first two derivatives
-        x1d = ref.x_m + dl * cd
-        y1d = ref.y_m + dl * sd
-        x1d_d = ref.xd_mps - dl * sd * wd
-        y1d_d = ref.yd_mps + dl * cd * wd
-        x1d_dd = ref.xdd_mps2 - dl * (cd * wd * wd + sd * wdd)
-        y1d_dd = ref.ydd_mps2 + dl * (cd * wdd - sd * wd * wd)
+        x1d = rx + dl * cd
+        y1d = ry + dl * sd
+        x1d_d = rxd - dl * sd * wd
+        y1d_d = ryd + dl * cd * wd
+        x1d_dd = rxdd - dl * (cd * wd * wd + sd * wdd)
+        y1d_dd = rydd + dl * (cd * wdd - sd * wd * wd)
         e1x = x1d - (x + dl * c)
         e1y = y1d - (y + dl * s)
-        self.e1x, self.e1y = e1x, e1y
+        self.e1x = e1x
+        self.e1y = e1y
         u1 = x1d_d + k1 * e1x
         u2 = y1d_d + k2 * e1y
         v = c * u1 + s * u2
@@ -61,11 +67,12 @@ class LookAheadTracker:
         u2_d = y1d_dd + k2 * (y1d_d - y1_d)
         v_d = c * u1_d + s * u2_d + w_pose * (c * u2 - s * u1)
         w_d = (c * u2_d - s * u1_d - w_pose * (c * u1 + s * u2)) / dl
-        vm, wm = self.v_max, self.w_max
+        vm = self.v_max
         if v > vm:
             v, v_d = vm, 0.0
         elif v < -vm:
             v, v_d = -vm, 0.0
+        wm = self.w_max
         if w > wm:
             w, w_d = wm, 0.0
         elif w < -wm:
