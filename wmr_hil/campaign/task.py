@@ -11,12 +11,12 @@ from __future__ import annotations
 
 import datetime as _dt
 import json
-import math
 import os
 import threading
 import time
 from typing import Any
 
+from wmr_hil.campaign.results import plain_value, result_metrics
 from wmr_hil.exceptions import WmrHilError
 from wmr_hil.seam.link import Link, link_class, make_link
 
@@ -97,37 +97,6 @@ def close_process_pools() -> None:
     _LOCAL.__dict__.pop("pools", None)
 
 
-def _scalar(v: Any) -> Any:
-    if isinstance(v, float) and not math.isfinite(v):
-        return None
-    if v is None or isinstance(v, (bool, int, float, str)):
-        return v
-    return json.dumps(v, sort_keys=True, default=str)
-
-
-def result_metrics(res: Any) -> dict[str, Any]:
-    """A run's metrics as one flat dict of plain values (the run reports them; nothing
-    here knows their names)."""
-    out: dict[str, Any] = {}
-    for part in (res.observer or {}, res.metrics or {}):
-        out.update(part)
-    for k, v in (res.extra or {}).items():
-        out.setdefault(k, v)
-    return {k: _scalar(v) for k, v in out.items()}
-
-
-def probe_metric_names(sc: Any, controller: str) -> list[str]:
-    """The metric names a run of ``sc`` with ``controller`` reports: a two-tick run on the
-    reference plant (or, where that plant refuses the scenario, the accumulators' keys)."""
-    from wmr_hil.run.runner import build_metrics, run_scenario
-
-    try:
-        return list(result_metrics(run_scenario(sc, controller, "reference", duration_s=2 * sc.dt_s)))
-    except WmrHilError:
-        m = build_metrics(sc)
-        return list({**m.observer_metrics(), **m.controller_metrics()})
-
-
 def _worker_name() -> str:
     try:
         from distributed import get_worker
@@ -147,9 +116,9 @@ def base_row(v: dict[str, Any]) -> dict[str, Any]:
                            "plant": v["plant"], "seed": v["seed"], "repeat": v["repeat"]}
     for k, val in v["overrides"].items():
         if k != "seed":
-            row[k] = _scalar(val)
+            row[k] = plain_value(val)
     for k, val in v["gains"].items():
-        row[f"gains.{k}"] = _scalar(val)
+        row[f"gains.{k}"] = plain_value(val)
     return row
 
 

@@ -299,7 +299,7 @@ def _metric_names(bases: list[dict[str, Any]], controllers: list[str], wanted: l
                   problems: list[str]) -> list[str]:
     """The metric columns: the names a run really reports (a two-tick probe run of each
     base scenario and controller on the reference plant), or the chosen subset of them."""
-    from wmr_hil.campaign.task import probe_metric_names
+    from wmr_hil.campaign.results import probe_metric_names
 
     known: list[str] = []
     for b in bases:
