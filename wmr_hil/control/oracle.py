@@ -1,6 +1,8 @@
 """The truth, for the ``oracle`` controller only.
 
-A :class:`TruthHandle` is made by the runner from the run's fault layer and handed to the
+A :class:`TruthHandle` is made by the runner from the run's fault layer (anything with
+``t``, ``injected``, ``actuator_truth()``, ``sensor_truth()`` and ``sensors``: this module
+imports nothing of the seam) and handed to the
 oracle's constructor, and to nothing else: no other controller has a parameter, an
 attribute or a module-level path that leads to it (tests/test_oracle.py walks their
 object graphs). Through it the oracle reads, at the tick's time, what the fault layer is
@@ -12,8 +14,6 @@ sensor model's gyro bias, and the plant's true parameters (friction, motor lag).
 from __future__ import annotations
 
 from typing import Any
-
-from wmr_hil.seam.faults import ACTUATOR_CHANNELS, SENSOR_GROUPS
 
 
 class TruthHandle:
@@ -37,31 +37,11 @@ class TruthHandle:
     def actuator(self) -> tuple[tuple[float, float], tuple[float, float]]:
         """((effectiveness left, right), (bias left, right) N m) of the active actuator
         faults at this tick (stuck, saturation and dropout are not invertible)."""
-        t = self._layer.t
-        eff = [1.0, 1.0]
-        bias = [0.0, 0.0]
-        for a in self._layer._act:
-            if not (a.a <= t < a.b):
-                continue
-            i = ACTUATOR_CHANNELS.index(a.spec.channel)
-            if a.kind == "loss_of_effectiveness":
-                eff[i] *= 1.0 - a.mag(t)
-            elif a.kind == "bias":
-                bias[i] += a.mag(t)
-        return (eff[0], eff[1]), (bias[0], bias[1])
+        return self._layer.actuator_truth()
 
     def sensor_bias(self) -> dict[str, float]:
         """Additive sensor faults (bias, drift) active now, per measurement field."""
-        layer = self._layer
-        t = layer.t  # the sample the controller holds was faulted at this time
-        out: dict[str, float] = {}
-        for s in layer._sens:
-            if s.kind not in ("bias", "drift") or not (s.a <= t < s.b):
-                continue
-            ch = s.spec.channel
-            for name in SENSOR_GROUPS.get(ch, (ch,)):
-                out[name] = out.get(name, 0.0) + s.mag(t)
-        return out
+        return self._layer.sensor_truth()
 
     @property
     def gyro_bias_radps(self) -> float:

@@ -475,3 +475,33 @@ class FaultLayer(Link):
             if a.count:
                 out[f"{a.spec.channel}_{a.kind}"] = a.count
         return out
+
+    # -- the truth at this tick, for the oracle's handle only (control/oracle.py) ---------
+
+    def actuator_truth(self) -> tuple[tuple[float, float], tuple[float, float]]:
+        """((effectiveness left, right), (bias left, right) N m) of the active actuator
+        faults at this tick (stuck, saturation and dropout are not invertible)."""
+        t = self.t
+        eff = [1.0, 1.0]
+        bias = [0.0, 0.0]
+        for a in self._act:
+            if not (a.a <= t < a.b):
+                continue
+            i = ACTUATOR_CHANNELS.index(a.spec.channel)
+            if a.kind == "loss_of_effectiveness":
+                eff[i] *= 1.0 - a.mag(t)
+            elif a.kind == "bias":
+                bias[i] += a.mag(t)
+        return (eff[0], eff[1]), (bias[0], bias[1])
+
+    def sensor_truth(self) -> dict[str, float]:
+        """Additive sensor faults (bias, drift) active at this tick, per measurement field."""
+        t = self.t  # the sample the controller holds was faulted at this time
+        out: dict[str, float] = {}
+        for s in self._sens:
+            if s.kind not in ("bias", "drift") or not (s.a <= t < s.b):
+                continue
+            ch = s.spec.channel
+            for name in SENSOR_GROUPS.get(ch, (ch,)):
+                out[name] = out.get(name, 0.0) + s.mag(t)
+        return out
