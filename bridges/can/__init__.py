@@ -24,55 +24,56 @@ ignored; error frames and bus-off stop the run with :class:`LinkOperationError`;
 that stops answering raises :class:`LinkTimeoutError` (lockstep) or goes stale (wall).
 See ``docs/can.md``.
 
-One module per role: ``settings`` (can.toml), ``protocol`` (the DBC), ``busload``,
-``faultbus`` (opening the bus, the fault-injecting wrapper), ``framelog``, ``plants``
-(what a node serves), ``node`` (the simulated drive node), ``link`` (the controller end),
-``cli`` (the node as its own process); the drive profiles in ``profiles/`` (``wmr``,
-``cia402``, ``odrive``, see ``docs/drives.md``) with their pure parts (``cia402_objects``,
-``odrive_proto``, ``pose``, ``drives_config``, ``cia402_config``, ``odrive_config``), their
-simulated drives in ``sim/`` and those as a process in ``simcli``.
+Layout: one folder per drive profile (``wmr/``, ``cia402/``, ``odrive/``: profile,
+protocol or codec, config, simulated drive), beside the shared bus parts: ``settings``
+(the link config), ``registry`` (the drive profiles, entry-point group
+``wmr_hil.drive_profile``), ``profile`` (the profile contract) and ``port`` (what a profile
+may use of the link), ``link`` / ``linkport`` (the controller end), ``frames`` (wmr.dbc's
+frame set), ``codec``, ``busload``, ``faultbus``, ``vbus``, ``framelog``, ``plants``,
+``serving``, ``check`` (``validate``), ``cli`` (the simulated sides as processes); and what
+the real-drive profiles share: ``realdrive``, ``senders``, ``drives_config``, ``pose``,
+``bench``. Shared modules never import a profile folder (profiles are reached through the
+registry by name); a profile folder imports shared modules only.
 """
 
 from __future__ import annotations
 
-from .busload import frame_bits_worst_case, schedule_load
-from .cli import add_node_arguments, main, node_cli_args, node_main, register_cli
+from .busload import frame_bits_worst_case
+from .cli import main, register_cli
 from .faultbus import FaultInjectingBus, describe_error_frame, open_bus
-from .link import CanLink
-from .node import CanDriveNode
-from .plants import channel_mask, channels_of, make_plant_factory
-from .protocol import Protocol
-from .settings import (
-    CAN_CONFIG_DIR,
+from .frames import (
     CMD_START,
     CMD_STOP,
     CYCLE_RX,
     CYCLE_TX,
     DBC_NODE_IDS,
-    DEFAULT_CONFIG,
     DEFAULT_DBC,
     FAULT_BAD_FRAME,
     FAULT_ERROR_FRAME,
     FAULT_PLANT,
     FAULT_SYNC_GAP,
-    FORBIDDEN_INTERFACES,
     MODE_CODE,
     NMT_OPERATIONAL,
     NMT_PRE_OPERATIONAL,
     NMT_STOPPED,
     NODE_OF,
     PLANT_FAULT_FRAMES,
-    CanSettings,
-    load_settings,
 )
+from .link import CanLink
+from .plants import channel_mask, channels_of, make_plant_factory
+from .registry import DRIVE_PROFILES, make_sim, profile_class
+from .settings import CAN_CONFIG_DIR, DEFAULT_CONFIG, FORBIDDEN_INTERFACES, CanSettings, load_settings
+from .wmr.cli import add_node_arguments, node_cli_args, node_main
+from .wmr.node import CanDriveNode
+from .wmr.protocol import Protocol, schedule_load
 
 __all__ = [
     "CAN_CONFIG_DIR", "CMD_START", "CMD_STOP", "CYCLE_RX", "CYCLE_TX", "DBC_NODE_IDS",
     "DEFAULT_CONFIG", "DEFAULT_DBC", "FAULT_BAD_FRAME", "FAULT_ERROR_FRAME", "FAULT_PLANT",
-    "FAULT_SYNC_GAP", "FORBIDDEN_INTERFACES", "MODE_CODE", "NMT_OPERATIONAL",
+    "DRIVE_PROFILES", "FAULT_SYNC_GAP", "FORBIDDEN_INTERFACES", "MODE_CODE", "NMT_OPERATIONAL",
     "NMT_PRE_OPERATIONAL", "NMT_STOPPED", "NODE_OF", "PLANT_FAULT_FRAMES", "CanDriveNode",
     "CanLink", "CanSettings", "FaultInjectingBus", "Protocol", "add_node_arguments",
     "channel_mask", "channels_of", "describe_error_frame", "frame_bits_worst_case",
-    "load_settings", "main", "make_plant_factory", "node_cli_args", "node_main", "open_bus",
-    "register_cli", "schedule_load",
+    "load_settings", "main", "make_plant_factory", "make_sim", "node_cli_args", "node_main",
+    "open_bus", "profile_class", "register_cli", "schedule_load",
 ]

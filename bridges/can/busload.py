@@ -4,9 +4,6 @@ from __future__ import annotations
 
 from typing import Any
 
-from .protocol import Protocol
-from .settings import CYCLE_RX, CYCLE_TX, PLANT_FAULT_FRAMES
-
 
 def frame_bits_worst_case(dlc: int) -> int:
     """Worst-case bits on the wire of one classic CAN data frame with an 11-bit id.
@@ -55,22 +52,7 @@ def profile_load(schedule: dict[str, Any], rate_hz: float, bitrate_bps: int,
     return out
 
 
-def wmr_schedule(protocol: Protocol, heartbeat_hz: float = 10.0) -> dict[str, Any]:
-    """The ``wmr`` profile's frames: TorqueCmd, SYNC and four feedback frames per tick, the
-    drive heartbeat at ``heartbeat_hz``, the plant-fault frames on change."""
-    return {"per_tick": [(n, protocol.length(n)) for n in (*CYCLE_TX, *CYCLE_RX)],
-            "periodic": [("HeartbeatDrive", protocol.length("HeartbeatDrive"), heartbeat_hz)],
-            "on_change": [(n, protocol.length(n)) for n in PLANT_FAULT_FRAMES]}
-
-
-def schedule_load(protocol: Protocol, rate_hz: float, bitrate_bps: int,
-                  heartbeat_hz: float = 10.0, warn: float = 0.70, refuse: float = 1.00) -> dict[str, Any]:
-    """The load the ``wmr`` schedule puts on the bus, worst-case stuffing (see
-    :func:`profile_load`)."""
-    return profile_load(wmr_schedule(protocol, heartbeat_hz), rate_hz, bitrate_bps, warn, refuse)
-
-
-def _load_text(d: dict[str, Any]) -> str:
+def load_text(d: dict[str, Any]) -> str:
     per = " + periodic" if d.get("periodic") else ""
     return (f"{d['bits_per_tick']} bit/tick x {d['rate_hz']:g} Hz{per} = "
             f"{d['bits_per_s']:.0f} bit/s on {d['bitrate_bps']} bit/s: {d['load_percent']:.1f} % "

@@ -25,16 +25,36 @@ ODOMETRY_INPUTS = ("auto", "velocity", "position")
 
 @dataclass(frozen=True)
 class WheelConfig:
+    """One wheel's drive: the conversions between the drive's motor side and the paper's
+    wheel side, for both ends of each protocol (the profile and the simulated drive)."""
+
     name: str
     node_id: int
     direction: int = 1
     gear_ratio: float = 1.0
 
+    # -- motor -> wheel (what a drive reports, as the controller reads it) --------------------
     def wheel_torque(self, motor_torque_nm: float) -> float:
+        """Wheel N m from motor N m."""
         return self.direction * self.gear_ratio * motor_torque_nm
 
-    def motor_torque(self, wheel_torque_nm: float) -> float:
-        return wheel_torque_nm / (self.direction * self.gear_ratio)
+    def wheel_speed_per_motor(self, motor_unit_radps: float = 2.0 * math.pi) -> float:
+        """Wheel rad/s per unit of the drive's motor speed (``motor_unit_radps``: rad/s of
+        the motor per unit; default one turn/s)."""
+        return self.direction * motor_unit_radps / self.gear_ratio
+
+    def wheel_angle_per_count(self, counts_per_rev: int) -> float:
+        """Wheel rad per increment of a motor encoder with ``counts_per_rev`` per turn."""
+        return self.direction * 2.0 * math.pi / (counts_per_rev * self.gear_ratio)
+
+    # -- wheel -> motor (what the controller commands, as a drive sees it) --------------------
+    def motor_torque_per_wheel(self) -> float:
+        """Motor N m per wheel N m."""
+        return 1.0 / (self.direction * self.gear_ratio)
+
+    def motor_speed(self, wheel_radps: float) -> float:
+        """Motor rad/s (or rad, integrated) from the wheel's, sign and gear included."""
+        return wheel_radps * self.gear_ratio * self.direction
 
 
 @dataclass(frozen=True)

@@ -2,13 +2,11 @@
 
 The link owns the bus (opened here, or injected), the frame log, the fault-injecting bus
 wrapper, the simulated drive side it starts (a thread or a process) and the loop's timing;
-the drive profile (``link.profile``: ``wmr`` | ``cia402`` | ``odrive``, see
-:mod:`wmr_hil.bridges.can.profiles`) owns the protocol. Per tick, on the caller's thread: the link
-calls ``profile.send_cycle`` (the frames go out through :meth:`CanLink._send`), then in
-lockstep blocks in ``bus.recv`` and hands each frame to :meth:`CanLink._on_frame`, which
-counts it, logs it, stops on an error frame and passes it to ``profile.on_frame``; the
-profile calls :meth:`CanLink._complete` with the completing frame. In wall mode the link
-drains what arrived (never blocking), sends the cycle and returns the freshest measurement.
+the drive profile (``link.profile``, one of :data:`~.registry.DRIVE_PROFILES`) owns the
+protocol and reaches the link only through :class:`~.port.LinkPort` (implemented in
+:mod:`.linkport`). In lockstep the link sends the cycle and blocks until the profile says
+the measurement is complete; in wall mode it drains what arrived (never blocking), sends
+the cycle and returns the freshest measurement.
 """
 
 from __future__ import annotations
@@ -21,29 +19,32 @@ import sys
 import time
 import warnings
 from dataclasses import fields
+from inspect import signature
 from pathlib import Path
 from typing import Any
 
 import can
 
 from wmr_hil.exceptions import LinkConfigError, LinkInitializationError, LinkOperationError, LinkTimeoutError
-from wmr_hil.seam.link import Link
+from wmr_hil.seam.link import ConfigKind, Link
+from wmr_hil.control.kinematics import Kinematics
 from wmr_hil.control.params import InitialState, RobotParams
 from wmr_hil.run.procs import spawn, stop as stop_child
 from wmr_hil.control.signals import Measurement
 
-from .busload import _load_text, profile_load
+from .busload import load_text, profile_load
 from .check import check_link_config
-from .faultbus import FaultInjectingBus, describe_error_frame, open_bus
+from .faultbus import FaultInjectingBus, open_bus
 from .framelog import _FrameLog
+from .linkport import LinkPortMixin
 from .plants import make_plant_factory, served_plant
-from .profiles import make_profile
+from .registry import profile_class
 from .settings import CanSettings, load_settings
 
 log = logging.getLogger(__name__)
 
 
-class CanLink(Link):
+class CanLink(LinkPortMixin, Link):
     """The plant behind a CAN bus: two wheel drives and a pose source (see the module doc).
 
     ``mode``: ``lockstep`` (cycle-triggered, deterministic) or ``wall`` (drives on their own
@@ -56,6 +57,13 @@ class CanLink(Link):
 
     #: ``wmr-hil validate`` on a link config (through the link registry)
     check_config = staticmethod(check_link_config)
+    config_kinds = (ConfigKind("CAN database", "a CAN database (.dbc)", suffixes=(".dbc",), rank=20),
+                    ConfigKind("CAN link config", "a CAN link config ([bus], [nodes], [link])",
+                               any_of=frozenset(("bus", "nodes", "link")), not_in_scenario=True,
+                               rank=50))
+    cli_options = {"plant_config": "plant_config", "link_config": "link_config",
+                   "can_log": "log_file"}
+    node_cli = "wmr_hil.bridges.can.cli:register_cli"
 
     name = "can"
 
@@ -66,13 +74,16 @@ class CanLink(Link):
                  log_file: str | Path | None = None, link_config: str | Path | None = None,
                  rk4_step_s: float = 1e-3, bus: can.BusABC | None = None,
                  **overrides: Any):
-        known = {f.name for f in fields(CanSettings)}
+        known = {f.name for f in fields(CanSettings)} - {"profile_config"}
         unknown = sorted(set(overrides) - known)
-        if unknown:
-            log.debug("can link: ignoring unknown options %s", unknown)
+        if unknown:  # refused by name, never dropped
+            takes = {p for p in signature(CanLink.__init__).parameters if p not in ("self", "overrides")}
+            raise LinkConfigError(
+                f"can link: unknown option(s) {', '.join(unknown)}; the can link takes: "
+                f"{', '.join(sorted(takes | known))}")
         self.settings = s = load_settings(
             link_config, mode=mode, interface=interface, channel=channel, bitrate=bitrate,
-            node=node, plant=plant, **{k: v for k, v in overrides.items() if k in known})
+            node=node, plant=plant, **overrides)
         if not (isinstance(dt_s, (int, float)) and math.isfinite(dt_s) and dt_s > 0):
             raise LinkConfigError(f"dt_s: must be a finite number > 0, got {dt_s!r}")
         self.dt_s = float(dt_s)
@@ -96,7 +107,7 @@ class CanLink(Link):
         self.time_mode = s.mode
         self.plant_channels = frozenset()
 
-        # state, counters (the profile updates them through _complete and the counts)
+        # state, counters (the profile updates them through the LinkPort)
         self.counts = collections.Counter()
         self.rx_count = 0
         self.rx_monotonic_ns = 0
@@ -117,22 +128,21 @@ class CanLink(Link):
         self._flog: _FrameLog | None = None
         self._own_bus = bus is None
         self._bus: can.BusABC | None = None
-        self._r = self.robot.wheel_radius_m
-        self._R = self.robot.half_track_m
+        self._kin_body = Kinematics.of(self.robot).body
 
-        self.profile = make_profile(s.profile, self, s.profile_config)
+        self.profile = profile_class(s.profile)(self, s.profile_config)
         self._pon = self.profile.on_frame
-        self._sup_tick = bool(getattr(self.profile, "supervise_every_tick", False))
+        self._sup_tick = bool(self.profile.supervise_every_tick)
         self._load = profile_load(self.profile.schedule(), 1.0 / self.dt_s, s.bitrate,
                                   s.load_warn, s.load_refuse)
         if self._load["status"] == "refuse":  # bad input: the settings cannot carry the rate
             raise LinkConfigError(
-                f"can: the schedule does not fit the bus: {_load_text(self._load)} > "
+                f"can: the schedule does not fit the bus: {load_text(self._load)} > "
                 f"{100 * s.load_refuse:.0f} %; lower the rate or raise bus.bitrate")
         if self._load["status"] == "warn":
-            warnings.warn(f"can: bus load above {100 * s.load_warn:.0f} %: {_load_text(self._load)}",
+            warnings.warn(f"can: bus load above {100 * s.load_warn:.0f} %: {load_text(self._load)}",
                           RuntimeWarning, stacklevel=2)
-        log.info("can: bus load %s", _load_text(self._load))
+        log.info("can: bus load %s", load_text(self._load))
         try:
             self._bus = bus if bus is not None else open_bus(s.interface, s.channel, s.bitrate)
             if log_file is not None:
@@ -150,7 +160,7 @@ class CanLink(Link):
         if s.node == "thread":
             factory = make_plant_factory(s.plant, self.robot, self.initial, self.plant_config,
                                          self.rk4_step_s)
-            sim = self.profile.make_sim(factory)
+            sim = type(self.profile).make_sim(s, factory, dt_s=self.dt_s)
             if (s.inline_node and s.interface == "virtual" and s.mode == "lockstep"
                     and hasattr(sim, "pump")):
                 # link.inline_node: the virtual bus lives in this process and lockstep waits
@@ -166,60 +176,6 @@ class CanLink(Link):
                     "process only); use node='thread', or a real bus such as socketcan vcan0")
             cmd = [sys.executable, "-m", "wmr_hil.bridges.can", *self.profile.sim_command()]
             self._proc = spawn(cmd, "link.node", stdout=subprocess.DEVNULL)  # dies with us
-
-    def _check_process(self) -> None:
-        """During set-up: a node process that died is an error naming its exit status."""
-        if self._proc is not None and self._proc.poll() is not None:
-            raise LinkInitializationError(
-                f"link.node: the node process exited with status {self._proc.returncode} before "
-                f"its first heartbeat")
-
-    # -- receive ------------------------------------------------------------------------------
-    def _recv_one(self, timeout: float) -> bool:
-        if self._pump is not None:
-            self._pump()
-        try:
-            f = self._bus.recv(timeout)
-        except can.CanError as exc:
-            self._fail(f"can: receive failed on {self.settings.interface} '{self.settings.channel}': {exc}")
-            return False
-        return f is not None and self._on_frame(f)
-
-    def _fail(self, reason: str) -> None:
-        if self._error is None:
-            self._error = reason
-            log.error("%s", reason)
-
-    def _on_frame(self, f: can.Message) -> bool:
-        """Count, log, stop on an error frame, else the profile's; True when it completed the
-        awaited measurement."""
-        self.counts["rx"] += 1
-        if self._flog is not None:
-            self._flog.rx(f)
-        if f.is_error_frame:
-            self.counts["error_frames"] += 1
-            self._fail(f"can: {describe_error_frame(f)} on {self.settings.interface} "
-                       f"'{self.settings.channel}'; stopping the run")
-            return False
-        return self._pon(f)
-
-    def _complete(self, x_m: float, y_m: float, theta_rad: float, wl: float, wr: float,
-                  frame_ts: float, tx_wall: float, lockstep: bool) -> None:
-        """A profile's complete measurement (wheel speeds in the paper's convention, rad/s)."""
-        now = time.monotonic_ns()
-        r, R = self._r, self._R
-        t = self._t + self.dt_s if lockstep else (now - self._t0_ns) * 1e-9
-        self._latest = Measurement(t, x_m, y_m, theta_rad, r * (wl + wr) * 0.5,
-                                   r * (wl - wr) / (2.0 * R), wl, wr)
-        self.rx_count += 1
-        self.rx_monotonic_ns = now
-        if tx_wall:  # command-to-feedback on the bus: the completing frame's timestamp
-            lat = frame_ts - tx_wall
-            if 0.0 <= lat < 10.0:  # an interface with its own (hardware) time base: skip
-                self.latency_ns.append(int(lat * 1e9))
-
-    def _raise_error(self) -> None:
-        raise LinkOperationError(self._error, t_s=self._t if self.time_mode == "lockstep" else None)
 
     # -- fault layer hooks (CAN-only bus faults, see wmr_hil.seam.faults) ---------------------------
     def install_bus_faults(self, specs: Any) -> None:
@@ -241,33 +197,6 @@ class CanLink(Link):
     def set_fault_time(self, t_s: float) -> None:
         self._bus.fault_time_s = t_s
 
-    # -- send ---------------------------------------------------------------------------------
-    def _send(self, msg: can.Message) -> None:
-        """Send one frame (logged, through the fault wrapper); a failure stops the run."""
-        if self._flog is not None:
-            self._flog.tx(msg)
-        try:
-            self._bus.send(msg)
-        except can.CanError as exc:
-            self._fail(f"can: send of frame 0x{msg.arbitration_id:X} failed on "
-                       f"{self.settings.interface} '{self.settings.channel}': {exc}; stopping the run")
-            self._raise_error()
-        self.counts["tx"] += 1
-
-    def _send_quiet(self, msg: can.Message) -> bool:
-        """Send during a stop: never raises (a dead bus must not hide the run's own error)."""
-        if self._bus is None:
-            return False
-        try:
-            if self._flog is not None:
-                self._flog.tx(msg)
-            self._bus.send(msg)
-            self.counts["tx"] += 1
-            return True
-        except Exception as exc:
-            log.error("can: could not send frame 0x%X while stopping: %s", msg.arbitration_id, exc)
-            return False
-
     def _check_state(self) -> None:
         self._n_exchange += 1
         if self._n_exchange % self.settings.state_check_every:
@@ -276,7 +205,7 @@ class CanLink(Link):
             self.profile.supervise(time.monotonic_ns())
         st = self._bus.state
         if st == can.BusState.ERROR:
-            self._fail(f"can: interface {self.settings.interface} '{self.settings.channel}' reports "
+            self.fail(f"can: interface {self.settings.interface} '{self.settings.channel}' reports "
                        f"bus state ERROR (bus-off); stopping the run")
         elif st == can.BusState.PASSIVE and not self.counts["passive"]:
             self.counts["passive"] += 1
@@ -338,7 +267,7 @@ class CanLink(Link):
             while (f := recv(0.0)) is not None:
                 on_frame(f)
         except can.CanError as exc:
-            self._fail(f"can: receive failed on {self.settings.interface} "
+            self.fail(f"can: receive failed on {self.settings.interface} "
                        f"'{self.settings.channel}': {exc}; stopping the run")
         if self._sup_tick:
             self.profile.supervise(time.monotonic_ns())

@@ -23,7 +23,7 @@ from typing import Any
 
 from wmr_hil.sensing.sensors import Sensed
 
-from .settings import PLANT_FAULT_FRAMES
+from .frames import PLANT_FAULT_FRAMES
 
 _NO_T = -math.inf  # no pose sample, no gyro sample
 

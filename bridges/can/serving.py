@@ -1,6 +1,6 @@
 """The lifecycle every simulated CAN peer that serves the bus on its own thread shares:
-the wmr drive node (:class:`~.node.CanDriveNode`) and the real-drive bench
-(:class:`~.sim.bench.SimBench`)."""
+the wmr drive node (:class:`~.wmr.node.CanDriveNode`) and the real-drive bench
+(:class:`~.bench.SimBench`)."""
 
 from __future__ import annotations
 

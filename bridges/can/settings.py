@@ -1,5 +1,6 @@
-"""CAN settings: what ``configs/can/can.toml`` sets, loaded and validated (every problem at once),
-and the constants both ends of the ``wmr`` protocol share."""
+"""CAN settings: what a link config (``configs/can/can.toml``, ``cia402.toml``...) sets,
+loaded and validated (every problem at once); the drive profile's own sections are handed
+to the profile named by ``link.profile`` (through :mod:`.registry`)."""
 
 from __future__ import annotations
 
@@ -12,30 +13,14 @@ from wmr_hil.exceptions import ConfigError
 from wmr_hil.config.inputs import check_input_file, read_toml
 from wmr_hil.resources import config_path
 
+from .frames import DEFAULT_DBC
+from .registry import DRIVE_PROFILES, profile_class
+
 CAN_CONFIG_DIR = config_path("can")
 DEFAULT_CONFIG = CAN_CONFIG_DIR / "can.toml"
-DEFAULT_DBC = CAN_CONFIG_DIR / "wmr.dbc"
 
 #: never: python-can's udp_multicast leaves the loopback (house rule)
 FORBIDDEN_INTERFACES = ("udp_multicast",)
-
-# NodeCommand.command, HeartbeatDrive.nmt_state (CANopen NMT state values)
-CMD_START, CMD_STOP = 1, 2
-NMT_STOPPED, NMT_OPERATIONAL, NMT_PRE_OPERATIONAL = 4, 5, 127
-MODE_CODE = {"lockstep": 0, "wall": 1}
-# HeartbeatDrive.fault_flags
-FAULT_PLANT, FAULT_ERROR_FRAME, FAULT_BAD_FRAME, FAULT_SYNC_GAP = 1, 2, 4, 8
-
-#: the frames of one control cycle, in the order they are sent
-CYCLE_TX = ("TorqueCmd", "SYNC")
-CYCLE_RX = ("WheelFbLeft", "WheelFbRight", "PoseXY", "PoseTheta")
-PLANT_FAULT_FRAMES = {"PlantFaultMass": ("delta_mass_kg", "delta_inertia_kgm2"),
-                      "PlantFaultLoss": ("v_loss_frac", "omega_loss_frac")}
-#: messages whose frame id is function code | node id, and whose node
-NODE_OF = {"TorqueCmd": "drive", "PlantFaultMass": "drive", "PlantFaultLoss": "drive",
-           "WheelFbLeft": "drive", "WheelFbRight": "drive", "NodeCommand": "drive",
-           "HeartbeatDrive": "drive", "PoseXY": "localisation", "PoseTheta": "localisation"}
-DBC_NODE_IDS = {"drive": 1, "localisation": 2}
 
 # linux/can/error.h error classes, carried in an error frame's id
 _ERROR_CLASSES = ((0x001, "TX timeout"), (0x002, "lost arbitration"),
@@ -72,7 +57,7 @@ class CanSettings:
     counts_per_rev: int = 4096
     max_wall_step_s: float = 0.05
     profile: str = "wmr"
-    #: the profile's own validated sections (see ``wmr_hil.bridges.can.profiles``)
+    #: the profile's own validated sections (see ``wmr_hil.bridges.can.profile``)
     profile_config: Any = None
 
 
@@ -98,10 +83,9 @@ def load_settings(path: str | Path | None = None, **overrides: Any) -> CanSettin
     problems: list[str] = []
     values: dict[str, Any] = {}
     raw = read_toml(src, "CAN settings")  # a file, readable, UTF-8 TOML: else ConfigError
-    from .profiles import PROFILES, profile_class  # (they import this module)
     link_table = raw.get("link") if isinstance(raw.get("link"), dict) else {}  # else reported below
     prof = overrides.get("profile") or link_table.get("profile", "wmr")
-    pcls = profile_class(prof) if isinstance(prof, str) and prof in PROFILES else None
+    pcls = profile_class(prof) if isinstance(prof, str) and prof in DRIVE_PROFILES else None
     psections: dict[str, Any] = {}
     for section, table in raw.items():
         if pcls is not None and section in pcls.SECTIONS:
@@ -174,7 +158,7 @@ def load_settings(path: str | Path | None = None, **overrides: Any) -> CanSettin
     except ConfigError as exc:
         problems.append(str(exc))
     if pcls is None:
-        problems.append(f"link.profile: must be one of {', '.join(PROFILES)}, got {prof!r}")
+        problems.append(f"link.profile: must be one of {', '.join(DRIVE_PROFILES.names())}, got {prof!r}")
     else:
         pconf, pprob = pcls.load_config(psections, src.parent)
         problems.extend(pprob)

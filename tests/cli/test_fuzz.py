@@ -363,7 +363,7 @@ def test_drive_profile_configs_raise_only_config_error(profile, tmp_path_factory
 def _decoders():
     out = []
     try:
-        from wmr_hil.bridges.can import odrive_proto as op
+        from wmr_hil.bridges.can.odrive import proto as op
         out += [("odrive heartbeat 0.5", lambda b: op.decode_heartbeat(b, "0.5")),
                 ("odrive heartbeat 0.6", lambda b: op.decode_heartbeat(b, "0.6")),
                 ("odrive encoder estimates", op.decode_encoder_estimates),
@@ -371,8 +371,8 @@ def _decoders():
                 ("odrive u32", lambda b: op.decode_u32(b, "x")),
                 ("odrive controller mode", op.decode_controller_mode),
                 ("odrive get error", op.decode_get_error)]
-        from wmr_hil.bridges.can import cia402_objects as co
-        from wmr_hil.bridges.can.profiles.cia402 import decode_tpdo1
+        from wmr_hil.bridges.can.cia402 import objects as co
+        from wmr_hil.bridges.can.cia402.profile import decode_tpdo1
         out += [("cia402 emcy", co.decode_emcy), ("cia402 tpdo1", decode_tpdo1)]
     except ImportError:
         pass

@@ -25,7 +25,7 @@ import math
 import numpy as np
 import pytest
 
-from wmr_hil.bridges.can.cia402_config import DEFAULT_EDS
+from wmr_hil.bridges.can.cia402.config import DEFAULT_EDS
 from wmr_hil.bridges.can.settings import CAN_CONFIG_DIR, load_settings
 from wmr_hil.seam.faults import FaultSpec
 from wmr_hil.run.recording import load_recording

@@ -113,9 +113,9 @@ def test_drives_check_on_odrive_0_6_asks_each_axis_for_its_errors(tmp_path):
 def test_simulated_axis_answers_get_iq_and_get_torques_requests_decoded_by_cantools(tmp_path):
     import uuid
 
-    from wmr_hil.bridges.can import odrive_proto as op
+    from wmr_hil.bridges.can.odrive import proto as op
     from wmr_hil.bridges.can.settings import load_settings
-    from wmr_hil.bridges.can.sim import make_sim
+    from wmr_hil.bridges.can.registry import make_sim
     from wmr_hil.control.params import InitialState, RobotParams
     from wmr_hil.seam.reference import ReferencePlantLink
     ch = f"iq-{uuid.uuid4().hex[:6]}"

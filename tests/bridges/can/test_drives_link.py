@@ -11,8 +11,8 @@ import cantools
 import canopen
 import pytest
 
-from wmr_hil.bridges.can.cia402_config import DEFAULT_EDS
-from wmr_hil.bridges.can.odrive_proto import DBC as ODRIVE_DBC
+from wmr_hil.bridges.can.cia402.config import DEFAULT_EDS
+from wmr_hil.bridges.can.odrive.proto import DBC as ODRIVE_DBC
 from wmr_hil.bridges.can.settings import DEFAULT_DBC
 from wmr_hil.exceptions import LinkInitializationError, LinkOperationError
 from wmr_hil.seam.faults import FaultSpec
@@ -309,9 +309,9 @@ def test_odometry_cannot_serve_a_scenario_with_plant_faults(tmp_path):
 # -- the simulated drives themselves ---------------------------------------------------------------
 
 def test_simulated_cia402_drive_applies_torque_only_in_operation_enabled_cst():
-    from wmr_hil.bridges.can import cia402_objects as co
+    from wmr_hil.bridges.can.cia402 import objects as co
     from wmr_hil.bridges.can.settings import CAN_CONFIG_DIR, load_settings
-    from wmr_hil.bridges.can.sim import make_sim
+    from wmr_hil.bridges.can.registry import make_sim
     s = load_settings(CAN_CONFIG_DIR / "cia402.toml", channel=f"sim-{uuid.uuid4().hex[:6]}", plant="reference")
     sim = make_sim(s, lambda: ReferencePlantLink(ROBOT, INITIAL, 1e-3))
     try:
@@ -350,7 +350,7 @@ class _FailingPlant(ReferencePlantLink):
 def test_a_plant_error_in_the_simulated_drives_is_a_safe_stop(tmp_path, profile, match):
     """The simulated side as an external node on the bus, serving a plant that fails."""
     from wmr_hil.bridges.can.settings import load_settings
-    from wmr_hil.bridges.can.sim import make_sim
+    from wmr_hil.bridges.can.registry import make_sim
     from drives_helpers import link_config
     cfg = link_config(tmp_path, profile, link={"node": "external"})
     ch = f"ext-{uuid.uuid4().hex[:6]}"

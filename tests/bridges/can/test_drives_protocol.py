@@ -11,12 +11,12 @@ import cantools
 import canopen
 import pytest
 
-from wmr_hil.bridges.can import cia402_objects as co
-from wmr_hil.bridges.can import odrive_proto as op
+from wmr_hil.bridges.can.cia402 import objects as co
+from wmr_hil.bridges.can.odrive import proto as op
 from wmr_hil.bridges.can.busload import profile_load
-from wmr_hil.bridges.can.cia402_config import DEFAULT_EDS
+from wmr_hil.bridges.can.cia402.config import DEFAULT_EDS
 from wmr_hil.bridges.can.pose import Odometry, decode_pose_theta, decode_pose_xy, encode_pose
-from wmr_hil.bridges.can.profiles.cia402 import decode_tpdo1, encode_rpdo1
+from wmr_hil.bridges.can.cia402.profile import decode_tpdo1, encode_rpdo1
 from wmr_hil.bridges.can.settings import CAN_CONFIG_DIR, load_settings
 from wmr_hil.exceptions import ConfigError
 

@@ -13,9 +13,9 @@ import types
 import can
 import pytest
 
-from wmr_hil.bridges.can import odrive_proto as op
-from wmr_hil.bridges.can.profiles.senders import FeedbackBudget
-from wmr_hil.bridges.can.profiles.wmr import TWIN_LIMIT, TWIN_WINDOW
+from wmr_hil.bridges.can.odrive import proto as op
+from wmr_hil.bridges.can.senders import FeedbackBudget
+from wmr_hil.bridges.can.senders import TWIN_LIMIT, TWIN_WINDOW
 from wmr_hil.exceptions import LinkOperationError
 from wmr_hil.run.loop import run_realtime
 from wmr_hil.control.metrics import MetricsAccumulator
@@ -167,9 +167,11 @@ def test_a_second_sender_is_a_bus_fault_on_the_wall_clock(tmp_path, profile):
 
 def fake_link():
     failed: list[str] = []
-    lk = types.SimpleNamespace(counts=collections.Counter(), failed=failed,
+    counts = collections.Counter()
+    lk = types.SimpleNamespace(counts=counts, failed=failed,
                                settings=types.SimpleNamespace(interface="virtual", channel="x"))
-    lk._fail = failed.append
+    lk.fail = failed.append  # the LinkPort members the budget uses
+    lk.count = lambda key, n=1: counts.update({key: n})
     return lk
 
 

@@ -69,7 +69,7 @@ def test_can_reports_the_fmu_the_thread_node_instantiated(tmp_path, profile):
 
 @pytest.mark.can
 def test_can_reference_plant_and_external_node_are_stated(tmp_path):
-    from wmr_hil.bridges.can.sim import make_sim
+    from wmr_hil.bridges.can.registry import make_sim
     from wmr_hil.seam.reference import ReferencePlantLink
     link = CanLink(ROBOT, INITIAL, DT, link_config=CAN_CONFIG_DIR / "odrive.toml", plant="reference",
                    channel=f"sp-{uuid.uuid4().hex[:8]}")

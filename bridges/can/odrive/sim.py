@@ -24,10 +24,10 @@ from typing import Any, Callable
 
 import can
 
-from .. import odrive_proto as op
+from ..bench import OnBench
 from ..drives_config import WHEELS, WheelConfig, parse_misbehaviour
-from ..odrive_config import OdriveConfig
-from .bench import OnBench, SimBench
+from . import proto as op
+from .config import OdriveConfig
 
 
 class SimOdriveAxis:
@@ -116,7 +116,7 @@ class SimOdriveAxis:
     def send_estimates(self) -> None:
         if self.bench.m is None:
             return
-        vel = self.wheel_speed() * self.wheel.gear_ratio * self.wheel.direction / (2.0 * math.pi)
+        vel = self.wheel.motor_speed(self.wheel_speed()) / (2.0 * math.pi)
         self.bench.send(op.frame_id(self.id, op.GET_ENCODER_ESTIMATES),
                         op.encode_encoder_estimates(self.pos_turns, vel))
 
@@ -125,7 +125,7 @@ class SimOdriveAxis:
         p = self.bench.m_prev
         w = self.wheel_speed()
         w0 = w if p is None else (p.wheel_left_radps if self.wheel.name == "left" else p.wheel_right_radps)
-        self.pos_turns += 0.5 * (w0 + w) * self.wheel.gear_ratio * self.wheel.direction * h_s / (2.0 * math.pi)
+        self.pos_turns += self.wheel.motor_speed(0.5 * (w0 + w)) * h_s / (2.0 * math.pi)
         if self.after and n == self.after:
             if self.kind == "axis_error":
                 self.error |= op.SIM_AXIS_ERROR[self.fw]
@@ -142,11 +142,8 @@ class SimOdriveAxes(OnBench):
     def __init__(self, plant_factory: Callable[[], Any], cfg: OdriveConfig, *,
                  interface: str = "virtual", channel: str = "vcan0", bitrate: int | None = None,
                  mode: str = "lockstep", bus: can.BusABC | None = None, dt_s: float = 1e-3):
-        self.cfg = cfg
-        loc = cfg.pose.localisation_node_id if cfg.pose.source == "can" else None
-        self.bench = SimBench(plant_factory, interface=interface, channel=channel, bitrate=bitrate,
-                              bus=bus, loc_node_id=loc, mode=mode,
-                              heartbeat_period_s=cfg.sim.heartbeat_period_ms / 1000.0)
+        self.put_on_bench(plant_factory, cfg, interface=interface, channel=channel,
+                          bitrate=bitrate, mode=mode, bus=bus)
         self.mode = mode
         self.dt_s = dt_s
         self.axes = [SimOdriveAxis(self, cfg.wheels[w], cfg.sim.misbehave.get(w)) for w in WHEELS]

@@ -26,10 +26,10 @@ import can
 from wmr_hil.exceptions import LinkInitializationError
 from wmr_hil.control.signals import Measurement
 
-from .. import odrive_proto as op
-from ..odrive_config import OdriveConfig, load_odrive_config
-from .realdrive import RealDriveProfile
-from .senders import RATE_MARGIN, FeedbackBudget, TWIN_WINDOW
+from ..realdrive import RealDriveProfile
+from ..senders import RATE_MARGIN, TWIN_WINDOW, FeedbackBudget
+from . import proto as op
+from .config import OdriveConfig, load_odrive_config
 
 log = logging.getLogger(__name__)
 
@@ -38,17 +38,27 @@ _K_HB, _K_ENC, _K_ERR = range(3)
 
 class OdriveProfile(RealDriveProfile):
     name = "odrive"
-    SECTIONS = ("odrive", "wheels", "pose", "sim")
+    SECTIONS = ("odrive", *RealDriveProfile.SECTIONS)
+    BRIDGE_HELP = "serve two simulated ODrive axes (CAN Simple) and a localisation node on a CAN bus"
+    DEFAULT_LINK_CONFIG = "odrive.toml"
+    load_config = staticmethod(load_odrive_config)
 
     @classmethod
-    def load_config(cls, sections: dict[str, Any], base_dir: Any) -> tuple[Any, list[str]]:
-        return load_odrive_config(sections, base_dir)
+    def make_sim(cls, settings: Any, plant_factory: Callable[[], Any], *,
+                 bus: can.BusABC | None = None, dt_s: float = 1e-3) -> Any:
+        """The simulated axes (lockstep: one plant step of ``dt_s`` per torque pair)."""
+        from .sim import SimOdriveAxes
+        s = settings
+        return SimOdriveAxes(plant_factory, s.profile_config, interface=s.interface,
+                             channel=s.channel, bitrate=s.bitrate, mode=s.mode, bus=bus, dt_s=dt_s)
+
+    @classmethod
+    def check_dbc(cls, path: Any) -> dict[str, Any] | None:
+        """An ODrive CAN Simple DBC (it has Set_Input_Torque): its layouts against the profile's."""
+        return op.check_dbc(path)
 
     def __init__(self, link: Any, config: OdriveConfig | None):
-        if config is None:
-            raise LinkInitializationError("link.profile odrive: no [odrive] configuration was loaded")
-        super().__init__(link, config, config.heartbeat_timeout_s, config.heartbeat_period_ms / 1e3)
-        self.config = config
+        super().__init__(link, config)
         self.fw = config.firmware
         ids = [w.node_id for w in self.wheels]
         self._kind: dict[int, tuple[int, int]] = {}
@@ -60,8 +70,8 @@ class OdriveProfile(RealDriveProfile):
         self._own = {op.frame_id(n, c) for n in ids for c in range(32)}
         self._torque_ids = [op.frame_id(n, op.SET_INPUT_TORQUE) for n in ids]
         #: motor N m per wheel N m, and wheel rad/s per motor turn/s, per wheel
-        self._tau_k = [1.0 / (w.direction * w.gear_ratio) for w in self.wheels]
-        self._vel_k = [2.0 * 3.141592653589793 * w.direction / w.gear_ratio for w in self.wheels]
+        self._tau_k = [w.motor_torque_per_wheel() for w in self.wheels]
+        self._vel_k = [w.wheel_speed_per_motor() for w in self.wheels]
         self._lim = config.torque_limit_nm
         self.axis_state: list[int | None] = [None, None]
         self.axis_error = [0, 0]
@@ -80,16 +90,8 @@ class OdriveProfile(RealDriveProfile):
                 f"{config.encoder_rate_ms} ms, +{RATE_MARGIN - 1:.0%})", 1e3 / config.encoder_rate_ms)
 
     # -- set-up ----------------------------------------------------------------------------
-    def make_sim(self, plant_factory: Callable[[], Any], bus: can.BusABC | None = None) -> Any:
-        from ..sim import make_sim
-        return make_sim(self.link.settings, plant_factory, bus, self.link.dt_s)
-
-    def sim_command(self) -> list[str]:
-        from ..simcli import sim_cli_args
-        return ["odrive", *sim_cli_args(self.link)]
-
     def _send(self, k: int, cmd: int, data: bytes, remote: bool = False) -> None:
-        self.link._send(can.Message(arbitration_id=op.frame_id(self.wheels[k].node_id, cmd),
+        self.link.send(can.Message(arbitration_id=op.frame_id(self.wheels[k].node_id, cmd),
                                     is_extended_id=False, is_rx=False, data=data,
                                     is_remote_frame=remote, dlc=8 if remote else len(data)))
 
@@ -100,7 +102,7 @@ class OdriveProfile(RealDriveProfile):
         deadline = time.monotonic() + s.start_timeout_s
         with self.pumping():
             while None in self.axis_state:
-                lk._check_process()
+                lk.check_process()
                 if time.monotonic() > deadline:
                     missing = [self._who(k) for k in range(2) if self.axis_state[k] is None]
                     raise LinkInitializationError(
@@ -108,7 +110,7 @@ class OdriveProfile(RealDriveProfile):
                         f"'{s.channel}' within {s.start_timeout_s} s (firmware {self.fw} layout)")
                 time.sleep(0.002)
             self._wait_localisation(deadline)
-        lk._error = None
+        lk.clear_failure()
 
     def start(self) -> Measurement:
         cfg = self.config
@@ -145,7 +147,7 @@ class OdriveProfile(RealDriveProfile):
     def send_cycle(self, tau_left_nm: float, tau_right_nm: float) -> None:
         if self._pf_dirty:
             self._send_plant_faults()
-        k, lim, send = self._tau_k, self._lim, self.link._send
+        k, lim, send = self._tau_k, self._lim, self.link.send
         ml = tau_left_nm * k[0]
         mr = tau_right_nm * k[1]
         ml = 0.0 if ml != ml else max(-lim, min(lim, ml))  # NaN -> 0
@@ -165,9 +167,9 @@ class OdriveProfile(RealDriveProfile):
             if spec is None:
                 if f.is_extended_id or f.is_remote_frame or not self._on_loc_frame(fid, data):
                     if fid in self._own and not f.is_extended_id:
-                        self.link.counts["unexpected"] += 1  # our own commands (another host?)
+                        self.link.count("unexpected")  # our own commands (another host?)
                     else:
-                        self.link.counts["unknown_id"] += 1
+                        self.link.count("unknown_id")
                     return False
                 if fid != self._pose_th_id:
                     return False
@@ -192,7 +194,7 @@ class OdriveProfile(RealDriveProfile):
                     self._got_err[k] = True
                     return False
         except ValueError:
-            self.link.counts["bad_payload"] += 1
+            self.link.count("bad_payload")
             return False
         return self._try_complete(f)
 
@@ -206,17 +208,17 @@ class OdriveProfile(RealDriveProfile):
         self._heartbeat_seen(k, ts)
         if self._cyclic:
             if err:
-                self.link._fail(f"{self._who(k)}: axis error 0x{err:08X} ({op.error_names(err, self.fw)}) "
+                self.link.fail(f"{self._who(k)}: axis error 0x{err:08X} ({op.error_names(err, self.fw)}) "
                                 f"in the heartbeat (axis state {op.AXIS_STATES.get(state, state)}); "
                                 f"stopping the run")
             elif state != op.AXIS_CLOSED_LOOP:
-                self.link._fail(f"{self._who(k)}: the heartbeat shows axis state "
+                self.link.fail(f"{self._who(k)}: the heartbeat shows axis state "
                                 f"{op.AXIS_STATES.get(state, state)}, not CLOSED_LOOP_CONTROL; stopping the run")
 
     # -- stop ------------------------------------------------------------------------------
     def command_zero(self) -> None:
         for tid in self._torque_ids:
-            self.link._send_quiet(can.Message(arbitration_id=tid, is_extended_id=False, is_rx=False,
+            self.link.send_quiet(can.Message(arbitration_id=tid, is_extended_id=False, is_rx=False,
                                               data=op.encode_torque(0.0)))
 
     def stop(self) -> None:
@@ -224,7 +226,7 @@ class OdriveProfile(RealDriveProfile):
         self._cyclic = False
         self.command_zero()
         for w in self.wheels:
-            self.link._send_quiet(can.Message(arbitration_id=op.frame_id(w.node_id, op.SET_AXIS_STATE),
+            self.link.send_quiet(can.Message(arbitration_id=op.frame_id(w.node_id, op.SET_AXIS_STATE),
                                               is_extended_id=False, is_rx=False,
                                               data=op.encode_u32(op.AXIS_IDLE)))
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import struct
+from typing import Any
 
 from wmr_hil.resources import config_path
 
@@ -149,3 +150,28 @@ def encode_get_error(active: int, disarm_reason: int) -> bytes:
 
 def clear_errors_payload(firmware: str) -> bytes:
     return b"" if firmware == "0.5" else b"\x00"
+
+
+def check_dbc(path: Any) -> dict[str, Any] | None:
+    """``wmr-hil validate`` on a DBC: an ODrive CAN Simple one (it has Set_Input_Torque) is
+    checked against these ids (a report); any other is not ours (None)."""
+    import cantools
+
+    from wmr_hil.exceptions import LinkConfigError
+    try:
+        db = cantools.database.load_file(str(path))
+    except Exception:
+        return None  # not for us: the wmr check says what is wrong
+    names = {m.name: m for m in db.messages}
+    if "Set_Input_Torque" not in names:
+        return None
+    want = {"Heartbeat": HEARTBEAT, "Set_Axis_State": SET_AXIS_STATE,
+            "Get_Encoder_Estimates": GET_ENCODER_ESTIMATES, "Set_Controller_Mode": SET_CONTROLLER_MODE,
+            "Set_Input_Torque": SET_INPUT_TORQUE, "Clear_Errors": CLEAR_ERRORS}
+    bad = [f"{n} (expected cmd id 0x{i:03X})" for n, i in want.items()
+           if n not in names or names[n].frame_id & 0x1F != i]
+    if bad:
+        raise LinkConfigError(f"{path}: an ODrive CAN Simple DBC lacks or misplaces {', '.join(bad)}")
+    fw = "0.6" if "Get_Torques" in names else "0.5"
+    return {"kind": f"CAN database (ODrive CAN Simple, firmware {fw} layout)", "warnings": [],
+            "lines": [f"{len(db.messages)} messages; the profile's {len(want)} at their cmd ids"]}

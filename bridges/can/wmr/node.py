@@ -16,11 +16,8 @@ import can
 from wmr_hil.seam.link import Link
 from wmr_hil.control.signals import Measurement
 
-from .faultbus import open_bus
-from .plants import channel_mask
-from .protocol import Protocol
-from .serving import ServesOnThread
-from .settings import (
+from ..faultbus import open_bus
+from ..frames import (
     CMD_START,
     CMD_STOP,
     DEFAULT_DBC,
@@ -33,6 +30,9 @@ from .settings import (
     NMT_PRE_OPERATIONAL,
     NMT_STOPPED,
 )
+from ..plants import channel_mask
+from ..serving import ServesOnThread
+from .protocol import Protocol
 
 log = logging.getLogger(__name__)
 

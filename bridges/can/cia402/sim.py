@@ -24,10 +24,10 @@ from typing import Any, Callable
 import can
 import canopen
 
-from .. import cia402_objects as co
-from ..cia402_config import Cia402Config
+from ..bench import OnBench
 from ..drives_config import WHEELS, WheelConfig, parse_misbehaviour
-from .bench import OnBench, SimBench
+from . import objects as co
+from .config import Cia402Config
 
 log = logging.getLogger(__name__)
 
@@ -84,8 +84,7 @@ class SimCia402Drive:
         if m is None:
             return 0
         w = m.wheel_left_radps if self.wheel.name == "left" else m.wheel_right_radps
-        motor = w * self.wheel.gear_ratio * self.wheel.direction
-        return int(round(motor / self.group.vel_unit))
+        return int(round(self.wheel.motor_speed(w) / self.group.vel_unit))
 
     def position_raw(self) -> int:
         c = int(round(self.angle_rad * self.group.cfg.encoder_counts_per_rev / (2.0 * math.pi)))
@@ -217,7 +216,7 @@ class SimCia402Drive:
         w = b.m.wheel_left_radps if left else b.m.wheel_right_radps
         p = b.m_prev
         w0 = w if p is None else (p.wheel_left_radps if left else p.wheel_right_radps)
-        self.angle_rad += 0.5 * (w0 + w) * self.wheel.gear_ratio * self.wheel.direction * h_s
+        self.angle_rad += self.wheel.motor_speed(0.5 * (w0 + w)) * h_s
 
     def fault(self, code: int, register: int) -> None:
         self.state = co.FAULT
@@ -231,11 +230,8 @@ class SimCia402Drives(OnBench):
     def __init__(self, plant_factory: Callable[[], Any], cfg: Cia402Config, *,
                  interface: str = "virtual", channel: str = "vcan0", bitrate: int | None = None,
                  mode: str = "lockstep", bus: can.BusABC | None = None):
-        self.cfg = cfg
-        loc = cfg.pose.localisation_node_id if cfg.pose.source == "can" else None
-        self.bench = SimBench(plant_factory, interface=interface, channel=channel, bitrate=bitrate,
-                              bus=bus, loc_node_id=loc, mode=mode,
-                              heartbeat_period_s=cfg.sim.heartbeat_period_ms / 1000.0)
+        self.put_on_bench(plant_factory, cfg, interface=interface, channel=channel,
+                          bitrate=bitrate, mode=mode, bus=bus)
         self.net = canopen.Network(self.bench.bus)  # SDO responses go out through it; no notifier
         self.vel_unit = cfg.velocity_unit_radps()
         self.drives = [SimCia402Drive(self, cfg.wheels[w], cfg.sim.misbehave.get(w)) for w in WHEELS]

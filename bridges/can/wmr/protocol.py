@@ -13,8 +13,9 @@ import cantools
 
 from wmr_hil.exceptions import LinkConfigError
 
-from .codec import codec_for
-from .settings import CYCLE_RX, CYCLE_TX, DEFAULT_DBC, NODE_OF, PLANT_FAULT_FRAMES
+from ..busload import profile_load
+from ..codec import codec_for
+from ..frames import CYCLE_RX, CYCLE_TX, DEFAULT_DBC, NODE_OF, PLANT_FAULT_FRAMES
 
 # -- the protocol -----------------------------------------------------------------------------
 
@@ -71,3 +72,18 @@ class Protocol:
         """Decode a frame by its (remapped) id; raises ``KeyError`` for an unknown id."""
         name = self.name_of[frame_id]
         return name, self.msg[name].decode(bytes(data), decode_choices=False)
+
+
+def wmr_schedule(protocol: Protocol, heartbeat_hz: float = 10.0) -> dict[str, Any]:
+    """The ``wmr`` profile's frames: TorqueCmd, SYNC and four feedback frames per tick, the
+    drive heartbeat at ``heartbeat_hz``, the plant-fault frames on change."""
+    return {"per_tick": [(n, protocol.length(n)) for n in (*CYCLE_TX, *CYCLE_RX)],
+            "periodic": [("HeartbeatDrive", protocol.length("HeartbeatDrive"), heartbeat_hz)],
+            "on_change": [(n, protocol.length(n)) for n in PLANT_FAULT_FRAMES]}
+
+
+def schedule_load(protocol: Protocol, rate_hz: float, bitrate_bps: int,
+                  heartbeat_hz: float = 10.0, warn: float = 0.70, refuse: float = 1.00) -> dict[str, Any]:
+    """The load the ``wmr`` schedule puts on the bus, worst-case stuffing (see
+    :func:`profile_load`)."""
+    return profile_load(wmr_schedule(protocol, heartbeat_hz), rate_hz, bitrate_bps, warn, refuse)

@@ -10,7 +10,7 @@ from typing import Any
 
 from wmr_hil.resources import config_path
 
-from .drives_config import PoseConfig, Problems, SimConfig, WheelConfig, load_common, take
+from ..drives_config import PoseConfig, Problems, SimConfig, WheelConfig, load_common, take
 
 DEFAULT_EDS = config_path("can") / "drives" / "cia402_generic.eds"
 VELOCITY_UNITS = ("rpm", "inc/s")

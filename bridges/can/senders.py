@@ -2,7 +2,7 @@
 
 CAN has no sender authentication: a frame's identifier says what it is, not who sent it.
 The ``wmr`` profile's feedback carries a cycle counter, so a twin shows as a counter that
-arrives again (``profiles/wmr.py``). CiA 402 TPDOs and ODrive's Get_Encoder_Estimates carry
+arrives again (``wmr/profile.py``). CiA 402 TPDOs and ODrive's Get_Encoder_Estimates carry
 none, but each is the answer to something this host does or knows, so the number of them
 that can be *explained* is known:
 
@@ -22,7 +22,7 @@ before it, so a copy answering the same SYNC stays a copy even when it is read a
 next one. Which of two frames under one id is the extra one cannot be told on CAN: a copy
 stamped after the next stimulus is explained by it, the genuine answer then becomes the
 surplus, with other data, and the twin is reported as other data. Identical surpluses are a bus fault
-from :data:`~.wmr.TWIN_LIMIT` within :data:`~.wmr.TWIN_WINDOW` cycles, as for ``wmr``. The
+from :data:`TWIN_LIMIT` within :data:`TWIN_WINDOW` cycles, as for ``wmr``. The
 grants saturate at ``cap``: frames late by up to ``cap`` cycles (a stalled host or drive, a
 lost frame) are still explained; a twin that answers every stimulus drains them and is
 found within about ``cap`` cycles (lockstep: ``cap`` 2, so within the first cycles).
@@ -32,7 +32,10 @@ from __future__ import annotations
 
 from typing import Any
 
-from .wmr import TWIN_LIMIT, TWIN_WINDOW
+#: identical repeats of an accepted feedback frame tolerated within TWIN_WINDOW cycles
+#: (CAN's own double reception, an error in the last bit of EOF, gives one now and then;
+#: a second node answering the same SYNC gives three every cycle); every profile's
+TWIN_LIMIT, TWIN_WINDOW = 3, 64
 
 #: wall clock: time grants frames this much faster than the configured rate
 RATE_MARGIN = 1.25
@@ -134,15 +137,15 @@ class FeedbackBudget:
 
     def _surplus(self, fid: int, data: bytes) -> None:
         lk = self.link
-        lk.counts["duplicate"] += 1
+        lk.count("duplicate")
         s = lk.settings
         where = f"{self.names[fid]} (id 0x{fid:03X}) on {s.interface} '{s.channel}'"
         recent = self._last[fid]
         d = bytes(data)
         if recent and all(d != bytes(x) for x in recent):
             last = recent[-1]
-            lk.counts["conflicting"] += 1
-            lk._fail(f"can: bus fault: two senders of {where}: a frame beyond {self.cause} with "
+            lk.count("conflicting")
+            lk.fail(f"can: bus fault: two senders of {where}: a frame beyond {self.cause} with "
                      f"other data than the last {len(recent)} explained (the last {bytes(last).hex()}, "
                      f"this one {d.hex()}); another node sends under this id (or another "
                      f"controller drives the bus); stopping the run")
@@ -153,6 +156,6 @@ class FeedbackBudget:
         while tw and n - tw[0] >= TWIN_WINDOW:
             tw.pop(0)
         if len(tw) >= TWIN_LIMIT:
-            lk._fail(f"can: bus fault: two senders of {where}: {len(tw)} identical frames beyond "
+            lk.fail(f"can: bus fault: two senders of {where}: {len(tw)} identical frames beyond "
                      f"{self.cause} within {TWIN_WINDOW} cycles; another node sends under this id "
                      f"(or another controller drives the bus); stopping the run")

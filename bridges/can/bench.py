@@ -22,16 +22,16 @@ import can
 from wmr_hil.seam.link import Link
 from wmr_hil.control.signals import Measurement
 
-from ..faultbus import open_bus
-from ..plants import channel_mask
-from ..pose import (
+from .faultbus import open_bus
+from .frames import FAULT_PLANT, NMT_OPERATIONAL
+from .plants import channel_mask
+from .pose import (
     decode_plant_fault,
     encode_localisation_heartbeat,
     encode_pose,
     localisation_ids,
 )
-from ..serving import ServesOnThread
-from ..settings import FAULT_PLANT, NMT_OPERATIONAL
+from .serving import ServesOnThread
 
 log = logging.getLogger(__name__)
 
@@ -229,6 +229,14 @@ __all__ = ["SimBench"]
 class OnBench:
     """The node interface the link expects, for simulated drives living on a
     :class:`SimBench` (``self.bench``): its thread, its stop, its plant and counts."""
+
+    def put_on_bench(self, plant_factory: Callable[[], Link], cfg: Any, **bus: Any) -> None:
+        """``self.cfg`` and ``self.bench`` for a real-drive config (its pose source: a
+        simulated localisation node with ``pose.source = "can"``; its ``sim`` section)."""
+        self.cfg = cfg
+        loc = cfg.pose.localisation_node_id if cfg.pose.source == "can" else None
+        self.bench = SimBench(plant_factory, loc_node_id=loc,
+                              heartbeat_period_s=cfg.sim.heartbeat_period_ms / 1000.0, **bus)
 
     def start_thread(self):
         self.bench.start_thread()

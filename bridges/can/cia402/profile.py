@@ -32,10 +32,10 @@ import canopen
 from wmr_hil.exceptions import LinkInitializationError
 from wmr_hil.control.signals import Measurement
 
-from .. import cia402_objects as co
-from ..cia402_config import Cia402Config, load_cia402_config
-from .realdrive import RealDriveProfile
-from .senders import FeedbackBudget, TWIN_WINDOW
+from ..realdrive import RealDriveProfile
+from ..senders import TWIN_WINDOW, FeedbackBudget
+from . import objects as co
+from .config import Cia402Config, load_cia402_config
 
 log = logging.getLogger(__name__)
 
@@ -71,22 +71,28 @@ class _LinkBus:
         self._link = link
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
-        self._link._send(msg)
+        self._link.send(msg)
 
 
 class Cia402Profile(RealDriveProfile):
     name = "cia402"
-    SECTIONS = ("cia402", "wheels", "pose", "sim")
+    SECTIONS = ("cia402", *RealDriveProfile.SECTIONS)
+    BRIDGE_HELP = "serve two simulated CiA 402 drives (CST) and a localisation node on a CAN bus"
+    DEFAULT_LINK_CONFIG = "cia402.toml"
+    load_config = staticmethod(load_cia402_config)
 
     @classmethod
-    def load_config(cls, sections: dict[str, Any], base_dir: Any) -> tuple[Any, list[str]]:
-        return load_cia402_config(sections, base_dir)
+    def make_sim(cls, settings: Any, plant_factory: Callable[[], Any], *,
+                 bus: can.BusABC | None = None, dt_s: float = 1e-3) -> Any:
+        """The simulated drives (they take the step from 0x60C2)."""
+        from .sim import SimCia402Drives
+        s = settings
+        return SimCia402Drives(plant_factory, s.profile_config, interface=s.interface,
+                               channel=s.channel, bitrate=s.bitrate, mode=s.mode, bus=bus)
 
     def __init__(self, link: Any, config: Cia402Config | None):
-        if config is None:
-            raise LinkInitializationError("link.profile cia402: no [cia402] configuration was loaded")
-        super().__init__(link, config, config.heartbeat_timeout_s, config.heartbeat_period_ms / 1e3)
-        cfg = self.config = config
+        super().__init__(link, config)
+        cfg = self.config
         self.net = canopen.Network(_LinkBus(link))
         self.nodes: list[canopen.RemoteNode] = []
         for w in self.wheels:
@@ -97,9 +103,9 @@ class Cia402Profile(RealDriveProfile):
             self.nodes.append(node)
         self.vel_unit = cfg.velocity_unit_radps()
         #: wheel rad/s per unit of 0x606C, sign and gear included, per wheel
-        self._vel_k = [w.direction * self.vel_unit / w.gear_ratio for w in self.wheels]
+        self._vel_k = [w.wheel_speed_per_motor(self.vel_unit) for w in self.wheels]
         #: motor N m per wheel N m, per wheel
-        self._tau_k = [1.0 / (w.direction * w.gear_ratio) for w in self.wheels]
+        self._tau_k = [w.motor_torque_per_wheel() for w in self.wheels]
         self.rated_mnm = [1000, 1000]
         self.max_permille = [1000, 1000]
         ids = [w.node_id for w in self.wheels]
@@ -123,22 +129,13 @@ class Cia402Profile(RealDriveProfile):
         self.position_raw = [0, 0]
         #: wheel rad (the paper's sense) per increment of 0x6064, per wheel; the position
         #: unwrapped (int32 increments summed since the start)
-        self._pos_k = [w.direction * 2.0 * math.pi / (cfg.encoder_counts_per_rev * w.gear_ratio)
-                       for w in self.wheels]
+        self._pos_k = [w.wheel_angle_per_count(cfg.encoder_counts_per_rev) for w in self.wheels]
         self._pos_sum = [0, 0]
         self.torque_actual = [0, 0]
         self._hb_state: list[int | None] = [None, None]
         self._boot = [False, False]
 
     # -- set-up ----------------------------------------------------------------------------
-    def make_sim(self, plant_factory: Callable[[], Any], bus: can.BusABC | None = None) -> Any:
-        from ..sim import make_sim
-        return make_sim(self.link.settings, plant_factory, bus, self.link.dt_s)
-
-    def sim_command(self) -> list[str]:
-        from ..simcli import sim_cli_args
-        return ["cia402", *sim_cli_args(self.link)]
-
     def _sdo_read(self, k: int, index: int, sub: int | None = None) -> int:
         node = self.nodes[k]
         try:
@@ -169,7 +166,7 @@ class Cia402Profile(RealDriveProfile):
         with self.pumping():
             for k in range(2):
                 while True:
-                    lk._check_process()
+                    lk.check_process()
                     try:
                         dev = self.nodes[k].sdo[co.DEVICE_TYPE].raw
                         break
@@ -193,7 +190,7 @@ class Cia402Profile(RealDriveProfile):
                     raise LinkInitializationError(f"{self._who(k)}: 0x6076 motor rated torque is "
                                                   f"{self.rated_mnm[k]} mN m (must be > 0)")
             self._wait_localisation(deadline)
-        lk._error = None
+        lk.clear_failure()
 
 
     def start(self) -> Measurement:
@@ -321,7 +318,7 @@ class Cia402Profile(RealDriveProfile):
         if self._pf_dirty:
             self._send_plant_faults()
         p, k, rated, mx = co.torque_to_permille, self._tau_k, self.rated_mnm, self.max_permille
-        send = self.link._send
+        send = self.link.send
         send(can.Message(arbitration_id=self._rpdo_ids[0], is_extended_id=False, is_rx=False,
                          data=_RPDO1.pack(co.CW_ENABLE_OPERATION, p(tau_left_nm * k[0], rated[0], mx[0]))))
         send(can.Message(arbitration_id=self._rpdo_ids[1], is_extended_id=False, is_rx=False,
@@ -343,7 +340,7 @@ class Cia402Profile(RealDriveProfile):
                     if fid in self._sdo_ids and not f.is_remote_frame:
                         self.net.notify(fid, data, f.timestamp)  # SDO (bring-up, drives check)
                     else:
-                        self.link.counts["unknown_id"] += 1
+                        self.link.count("unknown_id")
                     return False
                 if fid != self._pose_th_id:
                     return False
@@ -376,7 +373,7 @@ class Cia402Profile(RealDriveProfile):
                 self.position_raw[w] = raw
                 self._q[w] = self._pos_sum[w] * self._pos_k[w]
         except ValueError:
-            self.link.counts["bad_payload"] += 1
+            self.link.count("bad_payload")
             return False
         return self._try_complete(f)
 
@@ -386,7 +383,7 @@ class Cia402Profile(RealDriveProfile):
 
     def _left_enabled(self, w: int, sw: int) -> None:
         st = co.state_of(sw) if self._valid(sw) else "no 402 state"
-        self.link._fail(f"{self._who(w)}: statusword 0x{sw:04X} shows {st}: the drive left "
+        self.link.fail(f"{self._who(w)}: statusword 0x{sw:04X} shows {st}: the drive left "
                         f"OPERATION ENABLED; stopping the run")
 
     def _on_heartbeat(self, w: int, data: bytes, ts: float) -> None:
@@ -396,28 +393,28 @@ class Cia402Profile(RealDriveProfile):
         if state == 0x00:  # boot-up
             self._boot[w] = True
             if self._cyclic:
-                self.link._fail(f"{self._who(w)}: booted (reset) during the run; stopping the run")
+                self.link.fail(f"{self._who(w)}: booted (reset) during the run; stopping the run")
             return
         self._hb_state[w] = state
         self._heartbeat_seen(w, ts)
         if self._cyclic and state != 0x05:
-            self.link._fail(f"{self._who(w)}: heartbeat shows NMT {co.NMT_STATES.get(state, hex(state))}, "
+            self.link.fail(f"{self._who(w)}: heartbeat shows NMT {co.NMT_STATES.get(state, hex(state))}, "
                             f"not OPERATIONAL; stopping the run")
 
     def _on_emcy(self, w: int, data: bytes) -> None:
         code, reg, extra = co.decode_emcy(data)
         if code == 0x0000:
             return  # error reset / no error
-        self.link._fail(f"{self._who(w)}: EMCY 0x{code:04X} ({co.emcy_meaning(code)}), error register "
+        self.link.fail(f"{self._who(w)}: EMCY 0x{code:04X} ({co.emcy_meaning(code)}), error register "
                         f"0x{reg:02X}, data {extra.hex()}; stopping the run")
 
     # -- stop ------------------------------------------------------------------------------
     def _rpdos(self, cw: int) -> None:
         self._budget.grant(time.time())  # the SYNC below: one more TPDO of each drive
         for rid in self._rpdo_ids:
-            self.link._send_quiet(can.Message(arbitration_id=rid, is_extended_id=False, is_rx=False,
+            self.link.send_quiet(can.Message(arbitration_id=rid, is_extended_id=False, is_rx=False,
                                               data=_RPDO1.pack(cw, 0)))
-        self.link._send_quiet(can.Message(arbitration_id=0x080, is_extended_id=False, is_rx=False,
+        self.link.send_quiet(can.Message(arbitration_id=0x080, is_extended_id=False, is_rx=False,
                                           data=b"" if not self.config.sync_counter_overflow else b"\x01"))
 
     def command_zero(self) -> None:
@@ -430,7 +427,7 @@ class Cia402Profile(RealDriveProfile):
         self._rpdos(co.CW_ENABLE_OPERATION)
         self._rpdos(co.CW_SHUTDOWN)
         for w in self.wheels:
-            self.link._send_quiet(can.Message(arbitration_id=0x000, is_extended_id=False, is_rx=False,
+            self.link.send_quiet(can.Message(arbitration_id=0x000, is_extended_id=False, is_rx=False,
                                               data=bytes([co.NMT_PRE_OPERATIONAL, w.node_id])))
 
     # -- reporting -------------------------------------------------------------------------

@@ -7,8 +7,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from .drives_config import PoseConfig, Problems, SimConfig, WheelConfig, load_common, take
-from .odrive_proto import FIRMWARES, frame_id
+from ..drives_config import PoseConfig, Problems, SimConfig, WheelConfig, load_common, take
+from .proto import FIRMWARES, frame_id
 
 
 @dataclass(frozen=True)
@@ -29,7 +29,7 @@ class OdriveConfig:
     heartbeat_timeout_s: float = 0.5
     #: the axes' cyclic Get_Encoder_Estimates period (axis.config.can.encoder_rate_ms, set
     #: on the ODrive; the simulated axes send at it): on the wall clock, more frames than it
-    #: explains are a second sender (profiles/senders.py)
+    #: explains are a second sender (senders.py)
     encoder_rate_ms: float = 1.0
     state_timeout_s: float = 2.0
 

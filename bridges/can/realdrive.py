@@ -1,6 +1,6 @@
 """What the real-drive profiles (``cia402``, ``odrive``) share: the pose source (the
 localisation node's frames, or wheel odometry on the project's state estimator,
-:class:`..pose.EstimatorOdometry`), the simulated localisation node's
+:class:`.pose.EstimatorOdometry`), the simulated localisation node's
 heartbeat and plant-fault frames, a heartbeat consumer per drive, and the receive thread
 used only while a bring-up step blocks (SDO, waiting for a state).
 
@@ -20,9 +20,10 @@ import can
 
 from wmr_hil.exceptions import LinkInitializationError
 
-from ..drives_config import WHEELS
-from ..plants import channels_of
-from ..pose import (
+from .drives_config import WHEELS
+from .frames import FAULT_PLANT, PLANT_FAULT_FRAMES
+from .plants import channels_of
+from .pose import (
     EstimatorOdometry,
     decode_localisation_heartbeat,
     decode_pose_theta,
@@ -30,19 +31,43 @@ from ..pose import (
     encode_plant_fault,
     localisation_ids,
 )
-from ..settings import FAULT_PLANT, PLANT_FAULT_FRAMES
-from .base import DriveProfile
+from .profile import DriveProfile
 from .senders import FeedbackBudget
 
 
 class RealDriveProfile(DriveProfile):
-    """Base of the profiles that talk to one drive (node) per wheel."""
+    """Base of the profiles that talk to one drive (node) per wheel. A subclass's config has
+    ``wheels``, ``pose``, ``sim`` (:mod:`.drives_config`), ``heartbeat_period_ms`` and
+    ``heartbeat_timeout_s``; its own section is named as the profile."""
 
     SECTIONS = ("wheels", "pose", "sim")
     supervise_every_tick = True
 
-    def __init__(self, link: Any, config: Any, heartbeat_timeout_s: float, heartbeat_period_s: float):
+    # -- class side ------------------------------------------------------------------------
+    @classmethod
+    def describe_config(cls, settings: Any) -> list[str]:
+        """The wheels and the pose source."""
+        from .check import settings_head
+        cfg = settings.profile_config
+        wheels = ", ".join(f"{w.name} node {w.node_id} (direction {w.direction:+d}, gear {w.gear_ratio:g})"
+                           for w in cfg.wheels.values())
+        if cfg.pose.source == "can":
+            pose = f"pose from localisation node {cfg.pose.localisation_node_id}"
+        else:
+            inp = cls.resolve_odometry_input(cfg)
+            plural = {"position": "positions", "velocity": "velocities"}[inp]
+            pose = (f"pose from odometry on the state estimator, from the drives' {plural} "
+                    f"(pose.odometry_input = {cfg.pose.odometry_input})")
+        return [f"{settings_head(settings)}, {wheels}; {pose}"]
+
+    # -- instance side ---------------------------------------------------------------------
+    def __init__(self, link: Any, config: Any):
+        if config is None:
+            raise LinkInitializationError(
+                f"link.profile {self.name}: no [{self.name}] configuration was loaded")
         super().__init__(link, config)
+        heartbeat_timeout_s = config.heartbeat_timeout_s
+        heartbeat_period_s = config.heartbeat_period_ms / 1e3
         self.wheels = [config.wheels[w] for w in WHEELS]
         self.use_pose = config.pose.source == "can"
         self._lockstep = link.settings.mode == "lockstep"
@@ -118,7 +143,7 @@ class RealDriveProfile(DriveProfile):
 
         def run() -> None:
             while not stop.is_set():
-                lk._recv_one(0.005)
+                lk.receive(0.005)
 
         th = threading.Thread(target=run, name=f"{self.name}-bringup", daemon=True)
         th.start()
@@ -131,8 +156,7 @@ class RealDriveProfile(DriveProfile):
     def _wait(self, cond: Callable[[], bool], timeout_s: float, what: Callable[[], str]) -> None:
         end = time.monotonic() + timeout_s
         while not cond():
-            if self.link._error is not None:
-                self.link._raise_error()
+            self.link.raise_failure()
             if time.monotonic() > end:
                 raise LinkInitializationError(f"{what()} within {timeout_s} s")
             time.sleep(0.001)
@@ -143,7 +167,7 @@ class RealDriveProfile(DriveProfile):
             self.plant_channels = frozenset()
             return
         while self.loc_state is None:
-            self.link._check_process()
+            self.link.check_process()
             if time.monotonic() > deadline:
                 raise LinkInitializationError(
                     f"{self.name}: no heartbeat from the localisation node "
@@ -185,8 +209,7 @@ class RealDriveProfile(DriveProfile):
         self._last_rx_ts = time.time()
         self._hb_deadline = now + self._hb_timeout_ns
         self._cyclic = True
-        self.link._complete(x, y, th, wl, wr, 0.0, 0.0, True)
-        return self.link._latest
+        return self.link.complete(x, y, th, wl, wr, 0.0, 0.0, True)
 
     # -- frames of the localisation node ---------------------------------------------------
     def _on_loc_frame(self, fid: int, data: bytes) -> bool:
@@ -199,7 +222,7 @@ class RealDriveProfile(DriveProfile):
             d = decode_localisation_heartbeat(data)
             self.loc_state = d
             if self._cyclic and d["fault_flags"] & FAULT_PLANT:
-                self.link._fail(f"{self.name}: the localisation node "
+                self.link.fail(f"{self.name}: the localisation node "
                                 f"{self.config.pose.localisation_node_id} reports a plant error; "
                                 f"stopping the run")
         else:
@@ -220,16 +243,16 @@ class RealDriveProfile(DriveProfile):
             c = pth[1]
             if self._expect is not None:
                 if c != self._expect:
-                    lk.counts["stale"] += 1
+                    lk.count("stale")
                     self._pth = None
                     return False
             elif self._last_c is not None and (c - self._last_c) & 0xFF != 1:
                 step = (c - self._last_c) & 0xFF  # wall: cycles of the drives' own we never saw
                 if step == 0 or step >= 128:
-                    lk.counts["stale" if step else "duplicate"] += 1
+                    lk.count("stale" if step else "duplicate")
                     self._pth = None
                     return False
-                lk.frames_lost += step - 1
+                lk.lost(step - 1)
             self._last_c = c
             x, y, th = pxy[0], pxy[1], pth[0]
         else:
@@ -252,7 +275,7 @@ class RealDriveProfile(DriveProfile):
                 a[0] += d
                 a[1] += d
         self._last_rx_ts = f.timestamp
-        lk._complete(x, y, th, wl, wr, f.timestamp, self._tx_wall, self._expect is not None)
+        lk.complete(x, y, th, wl, wr, f.timestamp, self._tx_wall, self._expect is not None)
         return True
 
     def _mark_tx(self) -> None:
@@ -288,7 +311,7 @@ class RealDriveProfile(DriveProfile):
             gap_s = (now_ns - self._hb_last[k]) * 1e-9
         else:
             return
-        self.link._fail(
+        self.link.fail(
             f"{self._who(k)}: no heartbeat for {gap_s * 1e3:.0f} ms (consumer timeout "
             f"{self.name}.heartbeat_timeout_s = {self._hb_timeout_s} s); stopping the run")
         self._hb_deadline = float("inf")
@@ -313,7 +336,7 @@ class RealDriveProfile(DriveProfile):
     def _send_plant_faults(self) -> None:
         for frame, chans in PLANT_FAULT_FRAMES.items():
             if self._pf_dirty.intersection(chans):
-                self.link._send(can.Message(arbitration_id=self._pf_ids[frame], is_extended_id=False,
+                self.link.send(can.Message(arbitration_id=self._pf_ids[frame], is_extended_id=False,
                                             data=encode_plant_fault(frame, self._pf_values), is_rx=False))
         self._pf_dirty.clear()
 

@@ -1,5 +1,5 @@
 """Profile ``wmr``: the project's own DBC (``configs/can/wmr.dbc``) spoken to the simulated
-two-wheel drive node :class:`wmr_hil.bridges.can.node.CanDriveNode` (see ``docs/can.md``).
+two-wheel drive node :class:`wmr_hil.bridges.can.wmr.node.CanDriveNode` (see ``docs/can.md``).
 
 One cycle: ``[PlantFaultMass] [PlantFaultLoss] TorqueCmd SYNC(c)``, answered by
 ``WheelFbLeft(c) WheelFbRight(c) PoseXY PoseTheta(c)``. The node's heartbeat carries its NMT
@@ -19,10 +19,7 @@ import can
 from wmr_hil.exceptions import LinkInitializationError, LinkTimeoutError
 from wmr_hil.control.signals import PLANT_CHANNELS, Measurement
 
-from ..busload import wmr_schedule
-from ..plants import channels_of
-from ..protocol import Protocol
-from ..settings import (
+from ..frames import (
     CMD_START,
     CMD_STOP,
     CYCLE_RX,
@@ -32,23 +29,63 @@ from ..settings import (
     NMT_STOPPED,
     PLANT_FAULT_FRAMES,
 )
-from .base import DriveProfile
+from ..plants import channels_of
+from ..port import LinkPort
+from ..profile import DriveProfile
+from ..senders import TWIN_LIMIT, TWIN_WINDOW
+from .protocol import Protocol, wmr_schedule
 
 log = logging.getLogger(__name__)
 
 _K_FBL, _K_FBR, _K_PXY, _K_PTH, _K_HB = range(5)
-#: identical repeats of an accepted feedback frame tolerated within TWIN_WINDOW cycles
-#: (CAN's own double reception, an error in the last bit of EOF, gives one now and then;
-#: a second node answering the same SYNC gives three every cycle)
-TWIN_LIMIT, TWIN_WINDOW = 3, 64
 
 
 class WmrProfile(DriveProfile):
     """The ``wmr`` protocol (controller end)."""
 
     name = "wmr"
+    BRIDGE_COMMAND = "can"
+    PROCESS_COMMAND = "node"
+    BRIDGE_HELP = "serve a simulated two-wheel drive node on a CAN bus"
 
-    def __init__(self, link: Any, config: Any = None):
+    # -- class side ------------------------------------------------------------------------
+    @classmethod
+    def make_sim(cls, settings: Any, plant_factory: Callable[[], Any], *,
+                 bus: can.BusABC | None = None, dt_s: float = 1e-3) -> Any:
+        """The drive node (it takes its step from NodeCommand.dt_ns)."""
+        from .cli import node_from_settings
+        return node_from_settings(settings, plant_factory, bus)
+
+    @classmethod
+    def add_bridge_arguments(cls, p: Any) -> None:
+        from .cli import add_node_arguments
+        add_node_arguments(p)
+
+    @classmethod
+    def bridge_main(cls, args: Any) -> int:
+        """Serve the plant as a CAN drive node (SIGTERM / Ctrl-C stop it cleanly)."""
+        from .cli import node_main
+        return node_main(args)
+
+    @classmethod
+    def describe_config(cls, settings: Any) -> list[str]:
+        from ..check import settings_head
+        s = settings
+        proto = Protocol(s.dbc, s.drive_node_id, s.localisation_node_id)
+        return [f"{settings_head(s)}, drive node {s.drive_node_id}, localisation node "
+                f"{s.localisation_node_id}",
+                f"  bus.dbc {s.dbc}: the protocol's {len(proto.msg)} messages present, "
+                f"frame ids " + ", ".join(f"{n} 0x{f:X}" for n, f in proto.frame_id.items())]
+
+    @classmethod
+    def check_dbc(cls, path: Any) -> dict[str, Any]:
+        """Any other DBC is judged as the wmr protocol's (this one says what is missing)."""
+        proto = Protocol(path)
+        return {"kind": "CAN database (wmr protocol)", "warnings": [], "lines": [
+            f"{len(proto.db.messages)} messages; the protocol's {len(proto.msg)} are present"]}
+
+    # -- instance side ---------------------------------------------------------------------
+    def __init__(self, link: LinkPort, config: Any = None):
         super().__init__(link, config)
         s = link.settings
         self.proto = p = Protocol(s.dbc, s.drive_node_id, s.localisation_node_id)
@@ -85,20 +122,11 @@ class WmrProfile(DriveProfile):
         self._lockstep = s.mode == "lockstep"
 
     # -- set-up ----------------------------------------------------------------------------
-    def make_sim(self, plant_factory: Callable[[], Any], bus: can.BusABC | None = None) -> Any:
-        from ..node import CanDriveNode
-        s = self.link.settings
-        return CanDriveNode(plant_factory, interface=s.interface, channel=s.channel,
-                            bitrate=s.bitrate, drive_node_id=s.drive_node_id,
-                            localisation_node_id=s.localisation_node_id,
-                            heartbeat_hz=s.heartbeat_hz, counts_per_rev=s.counts_per_rev,
-                            max_wall_step_s=s.max_wall_step_s, dbc=s.dbc, bus=bus)
-
     def sim_command(self) -> list[str]:
-        from ..cli import node_cli_args
+        from .cli import node_cli_args
         lk = self.link
-        return ["node", *node_cli_args(lk.settings, lk.robot, lk.initial, lk.plant_config,
-                                       lk.rk4_step_s)]
+        return [self.process_command(), *node_cli_args(lk.settings, lk.robot, lk.initial,
+                                                       lk.plant_config, lk.rk4_step_s)]
 
     def attach(self) -> None:
         """The node's first heartbeat tells which plant channels it serves."""
@@ -106,15 +134,15 @@ class WmrProfile(DriveProfile):
         s = lk.settings
         deadline = time.monotonic() + s.start_timeout_s
         while self.drive_state is None:
-            lk._check_process()
+            lk.check_process()
             rem = deadline - time.monotonic()
             if rem <= 0:
                 raise LinkInitializationError(
                     f"can: no heartbeat from drive node {s.drive_node_id} (frame id "
                     f"0x{self._id['HeartbeatDrive']:X}) on {s.interface} "
                     f"'{s.channel}' within {s.start_timeout_s} s")
-            lk._recv_one(min(rem, 0.1))
-        lk._error = None  # a fault of an earlier run of an external node does not count
+            lk.receive(min(rem, 0.1))
+        lk.clear_failure()  # a fault of an earlier run of an external node does not count
         self.plant_channels = channels_of(self.drive_state["plant_channels"])
 
     def start(self) -> Measurement:
@@ -135,17 +163,16 @@ class WmrProfile(DriveProfile):
         deadline = time.monotonic() + s.start_timeout_s
         got = False
         while not (got and self._acked):
-            if lk._error is not None:
-                lk._raise_error()
+            lk.raise_failure()
             rem = deadline - time.monotonic()
             if rem <= 0:
                 raise LinkTimeoutError(
                     f"can: drive node {s.drive_node_id} did not start within {s.start_timeout_s} s "
                     f"(acknowledged: {self._acked}, initial feedback: {got})")
-            got = lk._recv_one(min(rem, 0.1)) or got
+            got = lk.receive(min(rem, 0.1)) or got
         if s.mode == "wall":
             self._expect = None
-        return lk._latest
+        return lk.latest
 
     # -- the cycle -------------------------------------------------------------------------
     def send_cycle(self, tau_left_nm: float, tau_right_nm: float) -> None:
@@ -154,44 +181,44 @@ class WmrProfile(DriveProfile):
             for fid, encode, chans in self._pf_frames:
                 if self._pf_dirty.intersection(chans):
                     pf = self._pf_values
-                    lk._send(can.Message(arbitration_id=fid, is_extended_id=False,
+                    lk.send(can.Message(arbitration_id=fid, is_extended_id=False,
                                          data=encode(*[pf[c] for c in chans]), is_rx=False))
             self._pf_dirty.clear()
         if not (math.isfinite(tau_left_nm) and math.isfinite(tau_right_nm)):
-            lk.counts["nonfinite_commands"] += 1  # brake rather than send NaN to a drive
+            lk.count("nonfinite_commands")  # brake rather than send NaN to a drive
             tau_left_nm = tau_right_nm = 0.0
         c = self._cycle = (self._cycle + 1) & 0xFF
         if self._lockstep:
             self._expect = c  # lockstep: the next complete measurement answers this cycle
         self._tx_wall[c] = time.time()
-        send = lk._send
+        send = lk.send
         send(can.Message(arbitration_id=self._torque_id, is_extended_id=False,
                          data=self._torque_encode(tau_left_nm, tau_right_nm), is_rx=False))
         send(can.Message(arbitration_id=self._sync_id, is_extended_id=False,
                          data=self._sync_payload[c], is_rx=False))
 
     def on_frame(self, f: can.Message) -> bool:
-        counts = self.link.counts
+        link = self.link
         spec = None if (f.is_extended_id or f.is_remote_frame) else self._rx_spec.get(f.arbitration_id)
         if spec is None:
             if not f.is_extended_id and f.arbitration_id in self._name_of and not f.is_remote_frame:
-                counts["unexpected"] += 1  # one of ours in the other direction (another controller?)
+                link.count("unexpected")  # one of ours in the other direction (another controller?)
             else:
-                counts["unknown_id"] += 1
+                link.count("unknown_id")
             return False
         kind, decode, length, checks = spec
         data = f.data
         if len(data) != length:
-            counts["bad_length"] += 1
+            link.count("bad_length")
             return False
         try:
             d = decode(data)  # a tuple in the message's signal order (see the DBC)
         except Exception:
-            counts["bad_payload"] += 1
+            link.count("bad_payload")
             return False
         for i, lo, hi in checks:
             if not lo <= d[i] <= hi:  # also NaN
-                counts["bad_payload"] += 1
+                link.count("bad_payload")
                 return False
         slots = self._slots
         if kind == _K_PXY:
@@ -213,15 +240,15 @@ class WmrProfile(DriveProfile):
         exp = self._expect
         if exp is not None:
             if c != exp:
-                counts["stale"] += 1  # an answer to another cycle
+                link.count("stale")  # an answer to another cycle
                 return False
         if last is not None:
             step = (c - last) & 0xFF
             if step >= 128:
-                counts["stale"] += 1  # older than what we have
+                link.count("stale")  # older than what we have
                 return False
             if step > 1:
-                self.link.frames_lost += step - 1
+                link.lost(step - 1)
         self._last_c[kind] = c
         self._last_data[kind] = data
         slots[kind] = val
@@ -229,13 +256,13 @@ class WmrProfile(DriveProfile):
         if fl is None or fr is None or pth is None or not (fl[0] == fr[0] == pth[0]):
             return False
         if pxy is None:
-            counts["incomplete"] += 1  # PoseXY of this cycle lost: the set cannot be trusted
-            self.link.frames_lost += 1
+            link.count("incomplete")  # PoseXY of this cycle lost: the set cannot be trusted
+            link.lost(1)
             slots[0] = slots[1] = slots[3] = None
             return False
         self.encoder_counts = (fl[2], fr[2])
         self._slots = [None, None, None, None]
-        self.link._complete(pxy[0], pxy[1], pth[1], fl[1], fr[1], f.timestamp,
+        link.complete(pxy[0], pxy[1], pth[1], fl[1], fr[1], f.timestamp,
                             self._tx_wall[c], exp is not None)
         return True
 
@@ -245,13 +272,13 @@ class WmrProfile(DriveProfile):
         other data under the same counter is a bus fault at once; identical repeats are a
         bus fault when more than CAN's own double reception explains (:data:`TWIN_LIMIT`)."""
         lk = self.link
-        lk.counts["duplicate"] += 1
+        lk.count("duplicate")
         name = CYCLE_RX[kind]
         where = (f"{name} (id 0x{f.arbitration_id:03X}) on {lk.settings.interface} "
                  f"'{lk.settings.channel}'")
         if bytes(f.data) != bytes(self._last_data[kind]):
-            lk.counts["conflicting"] += 1
-            lk._fail(f"can: bus fault: two senders of {where}: counter {c} arrived again with "
+            lk.count("conflicting")
+            lk.fail(f"can: bus fault: two senders of {where}: counter {c} arrived again with "
                      f"other data ({bytes(self._last_data[kind]).hex()} then {f.data.hex()}); "
                      f"another node answers as drive node {lk.settings.drive_node_id}; "
                      "stopping the run")
@@ -261,7 +288,7 @@ class WmrProfile(DriveProfile):
         while tw and (self._cycle - tw[0]) & 0xFF >= TWIN_WINDOW:
             tw.pop(0)
         if len(tw) >= TWIN_LIMIT:
-            lk._fail(f"can: bus fault: two senders of {where}: {len(tw)} identical repeats "
+            lk.fail(f"can: bus fault: two senders of {where}: {len(tw)} identical repeats "
                      f"within {TWIN_WINDOW} cycles (counter {c}); another node answers as "
                      f"drive node {lk.settings.drive_node_id}; stopping the run")
 
@@ -278,10 +305,10 @@ class WmrProfile(DriveProfile):
             if self._started and d["nmt_state"] == NMT_OPERATIONAL:
                 self._acked = True
             if self._acked and d["fault_flags"] & FAULT_PLANT:
-                lk._fail(f"can: drive node {lk.settings.drive_node_id} reports a plant error "
+                lk.fail(f"can: drive node {lk.settings.drive_node_id} reports a plant error "
                          f"(heartbeat fault_flags 0x{d['fault_flags']:02X}); stopping the run")
-            elif self._started and d["nmt_state"] == NMT_STOPPED and not lk._is_shutdown:
-                lk._fail(f"can: drive node {lk.settings.drive_node_id} stopped "
+            elif self._started and d["nmt_state"] == NMT_STOPPED and not lk.stopping:
+                lk.fail(f"can: drive node {lk.settings.drive_node_id} stopped "
                          f"(heartbeat nmt_state {d['nmt_state']}); stopping the run")
 
     def set_plant_input(self, channel: str, value: float) -> None:
@@ -292,19 +319,19 @@ class WmrProfile(DriveProfile):
 
     # -- send helpers, stop ----------------------------------------------------------------
     def _send_named(self, name: str, data: dict[str, Any], strict: bool = False) -> None:
-        self.link._send(can.Message(arbitration_id=self._id[name], is_extended_id=False,
+        self.link.send(can.Message(arbitration_id=self._id[name], is_extended_id=False,
                                     data=self._m[name].encode(data, strict=strict), is_rx=False))
 
     def command_zero(self) -> None:
         """Zero torque on the bus now (the node latches it at once)."""
-        self.link._send_quiet(can.Message(
+        self.link.send_quiet(can.Message(
             arbitration_id=self._torque_id, is_extended_id=False, is_rx=False,
             data=self._torque_msg.encode({"tau_left_nm": 0.0, "tau_right_nm": 0.0})))
 
     def stop(self) -> None:
         if self._started:
             self._config_seq = (self._config_seq + 1) & 0xFF or 1
-            self.link._send_quiet(can.Message(
+            self.link.send_quiet(can.Message(
                 arbitration_id=self._id["NodeCommand"], is_extended_id=False, is_rx=False,
                 data=self._m["NodeCommand"].encode({"command": CMD_STOP, "drive_mode": 0,
                                                     "config_seq": self._config_seq,
