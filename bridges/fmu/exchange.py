@@ -7,6 +7,7 @@ import math
 from typing import Any
 
 from wmr_hil.exceptions import LinkOperationError, PlantError
+from wmr_hil.control.kinematics import body_from_wheels, wheels_from_body
 from wmr_hil.control.signals import Measurement
 
 _new = tuple.__new__  # a Measurement from a tuple, without its Python-level __new__
@@ -229,16 +230,12 @@ class FmuExchange:
         if self._derive_vw:
             wl = sl * y[il] + ol
             wr = sr * y[ir] + or_
-            r, R = self.robot.wheel_radius_m, self.robot.half_track_m
-            v = r * (wl + wr) / 2.0
-            w = r * (wl - wr) / (2.0 * R)
+            v, w = body_from_wheels(wl, wr, self.robot.wheel_radius_m, self.robot.half_track_m)
         else:
             v = sv * y[iv] + ov
             w = sw * y[iw] + ow
             if self._derive_wheels:
-                r, R = self.robot.wheel_radius_m, self.robot.half_track_m
-                wl = (v + R * w) / r
-                wr = (v - R * w) / r
+                wl, wr = wheels_from_body(v, w, self.robot.wheel_radius_m, self.robot.half_track_m)
             else:
                 wl = sl * y[il] + ol
                 wr = sr * y[ir] + or_

@@ -87,3 +87,26 @@ def test_missing_and_unparsable_files(tmp_path):
 def test_shipped_configs_validate():
     code, out, err = run_cli("validate", str(SCENARIOS / "case1.toml"), str(SCENARIOS / "case2.toml"))
     assert code == 0, err
+
+
+def test_fault_profile_fields_are_declared_once():
+    """The magnitude profile's fields are ScheduledChannel's; a fault (FaultSpec) and a
+    scenario's [[faults]] entry (FaultEntry) carry exactly those names, with the same
+    defaults where both have one."""
+    import dataclasses
+
+    from wmr_hil.config.models import FaultEntry
+    from wmr_hil.seam.faults import FaultSpec
+    from wmr_hil.seam.schedule import PROFILE_FIELDS, ScheduledChannel
+
+    spec = {f.name: f.default for f in dataclasses.fields(FaultSpec)}
+    sched = {f.name: f.default for f in dataclasses.fields(ScheduledChannel)}
+    for name in PROFILE_FIELDS:
+        assert name in spec and name in FaultEntry.model_fields, name
+        if name not in ("end_s", "profile"):  # end_s None in a file is "never": math.inf
+            assert spec[name] == sched[name] == FaultEntry.model_fields[name].default, name
+    assert set(FaultEntry.model_fields) == set(spec) - {"where"}
+    f = FaultSpec("v_loss_frac", start_s=1.0, profile="ramp", slope_per_s=0.5, value=0.2,
+                  ramp_in_s=0.3)
+    assert f.magnitude() == ScheduledChannel("v_loss_frac", "ramp", 1.0, value=0.2,
+                                             slope_per_s=0.5, ramp_in_s=0.3)

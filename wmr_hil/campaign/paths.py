@@ -116,16 +116,6 @@ def check_path(model: type[BaseModel], raw: Any, parts: Path) -> str | None:
     return None
 
 
-def get_path(raw: Any, parts: Path, default: Any = None) -> Any:
-    data = raw
-    for part in parts:
-        try:
-            data = data[part]
-        except (KeyError, IndexError, TypeError):
-            return default
-    return data
-
-
 def set_path(raw: dict[str, Any], parts: Path, value: Any) -> None:
     """Set ``parts`` in ``raw`` (in place), making the tables on the way that are absent."""
     data: Any = raw

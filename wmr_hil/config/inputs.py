@@ -193,15 +193,3 @@ def number(kind: type = float, *, gt: float | None = None, ge: float | None = No
 
     parse.__name__ = kind.__name__  # argparse's "invalid <name> value" fallback
     return parse
-
-
-def existing_file(what: str) -> Callable[[str], str]:
-    """An argparse ``type=`` for a file flag: refused at once when it is not a readable file."""
-    def parse(text: str) -> str:
-        try:
-            check_input_file(text, what)
-        except BadInputError as exc:
-            raise argparse.ArgumentTypeError(str(exc).removeprefix(f"{what}: ")) from None
-        return text
-    parse.__name__ = "file"
-    return parse

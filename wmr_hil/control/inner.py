@@ -14,8 +14,6 @@ is saturated in the direction its error pushes (conditional-integration anti-win
 
 from __future__ import annotations
 
-import math
-
 
 class InputMatrix:
     """The nominal A of eq. (17) and its inverse, with per-wheel saturation."""

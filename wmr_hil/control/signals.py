@@ -33,14 +33,6 @@ class Measurement(NamedTuple):
     wheel_right_radps: float
 
 
-class Command(NamedTuple):
-    """Wheel torques, held by the plant until the next command (zero-order hold)."""
-
-    t_s: float
-    tau_left_nm: float
-    tau_right_nm: float
-
-
 #: Plant-side channels (eq. 10, 11): exist only inside a plant that offers them.
 #: ``v_loss_frac`` k_v gives v_real = (1 - k_v) v, i.e. Delta_v = k_v v (eq. 11);
 #: likewise ``omega_loss_frac``. ``delta_mass_kg``/``delta_inertia_kgm2`` are the

@@ -31,14 +31,21 @@ from wmr_hil.control.controllers import Controller
 from wmr_hil.exceptions import LinkTimeoutError, PlantError, RunStopped
 from wmr_hil.seam.link import Link
 from wmr_hil.control.metrics import MetricsAccumulator
-from wmr_hil.run.recording import COLUMNS, Recorder, estimate_columns
+from wmr_hil.run.recording import (APPLIED_COLUMNS, COLUMN_INDEX, COLUMNS, COMMANDED_COLUMNS,
+                                   MEASURED_COLUMNS, TRUE_COLUMNS, Recorder, column_indices,
+                                   estimate_columns)
 from wmr_hil.seam.faults import FaultLayer, FaultSpec
-from wmr_hil.seam.schedule import Schedule
+from wmr_hil.seam.schedule import PROFILE_FIELDS, Schedule
 from wmr_hil.run.stopping import StopSignals
 
 _FINITE = math.isfinite
 _PI = math.pi
 _TWO_PI = 2.0 * math.pi
+# the record's columns that the last row (after a stop) writes afresh
+_I_T = COLUMN_INDEX["t_s"]
+_I_MEASURED = column_indices(MEASURED_COLUMNS)
+_I_ZERO_TORQUES = column_indices(COMMANDED_COLUMNS + APPLIED_COLUMNS)
+_I_TRUE = column_indices(TRUE_COLUMNS)
 
 
 @dataclass
@@ -111,8 +118,7 @@ def as_fault_layer(link: Link, faults: Any, dt_s: float, robot: Any = None) -> F
     if isinstance(faults, FaultLayer):
         return faults
     if isinstance(faults, Schedule):
-        faults = [FaultSpec(e.channel, "plant", e.start_s, e.end_s, e.profile, e.value,
-                            e.slope_per_s, e.offset, e.amplitude, e.omega_radps, e.phase_rad)
+        faults = [FaultSpec(e.channel, "plant", **{n: getattr(e, n) for n in PROFILE_FIELDS})
                   for e in faults.entries]
     return FaultLayer(link, faults or [], dt_s, robot)
 
@@ -299,13 +305,18 @@ def _record_stop(layer: FaultLayer, recorder: Recorder | None, row: tuple | None
     if recorder is None or m is None:
         return
     mt = layer.true_measurement or m
-    if row is None:  # stopped before the first tick: the start state, nothing commanded
-        row = (0.0,) * len(COLUMNS)
+    # stopped before the first tick: the start state, nothing commanded
+    out = list(row) if row is not None else [0.0] * len(COLUMNS)
+    out[_I_T] = t_s
+    for i, v in zip(_I_MEASURED, (m.x_m, m.y_m, m.theta_rad, m.v_mps, m.omega_radps,
+                                  m.wheel_left_radps, m.wheel_right_radps)):
+        out[i] = v
+    for i in _I_ZERO_TORQUES:
+        out[i] = 0.0
+    for i, v in zip(_I_TRUE, (mt.x_m, mt.y_m, mt.theta_rad, mt.v_mps, mt.omega_radps)):
+        out[i] = v
     try:
-        recorder.write((t_s, *row[1:6], m.x_m, m.y_m, m.theta_rad, m.v_mps, m.omega_radps,
-                        m.wheel_left_radps, m.wheel_right_radps, *row[13:17], 0.0, 0.0, 0.0, 0.0,
-                        *row[21:28], mt.x_m, mt.y_m, mt.theta_rad, mt.v_mps, mt.omega_radps,
-                        *row[33:]))
+        recorder.write(tuple(out))
         recorder.mark_final(reason or "end")
     except Exception as exc:  # noqa: BLE001 - a full disk must not keep the link up
         recorder.failure = f"last row not written: {type(exc).__name__}: {exc}"

@@ -51,6 +51,22 @@ COLUMNS: tuple[str, ...] = (
     # propagated); without an estimator the measured (or dead-reckoned) pose, variance 0
     "x_hat_m", "y_hat_m", "theta_hat_rad", "var_x_hat_m2", "var_y_hat_m2", "var_theta_hat_rad2",
 )
+#: column index by name (a writer or reader that needs one column, or a group of them)
+COLUMN_INDEX: dict[str, int] = {name: i for i, name in enumerate(COLUMNS)}
+#: the columns of the measurement the controller received, in Measurement's field order
+MEASURED_COLUMNS = ("x_m", "y_m", "theta_rad", "v_mps", "omega_radps", "wheel_left_radps",
+                    "wheel_right_radps")
+#: the torques as applied to the drives
+APPLIED_COLUMNS = ("tau_left_applied_nm", "tau_right_applied_nm")
+#: the commanded torques
+COMMANDED_COLUMNS = ("tau_left_nm", "tau_right_nm")
+#: what the plant really did, in Measurement's field order (x, y, theta, v, omega)
+TRUE_COLUMNS = ("x_true_m", "y_true_m", "theta_true_rad", "v_true_mps", "omega_true_radps")
+
+
+def column_indices(names: tuple[str, ...]) -> tuple[int, ...]:
+    """The indices of ``names`` in :data:`COLUMNS` (computed once by their users)."""
+    return tuple(COLUMN_INDEX[n] for n in names)
 
 
 def estimate_columns(controller: Any) -> Any:

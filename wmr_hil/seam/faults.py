@@ -26,9 +26,10 @@ from typing import Any, Iterable
 
 from wmr_hil.exceptions import ConfigError, UnsupportedChannelError
 from wmr_hil.seam.link import Link
+from wmr_hil.control.kinematics import body_from_wheels
 from wmr_hil.control.params import RobotParams
 from wmr_hil.seam.realise import realise
-from wmr_hil.seam.schedule import ScheduledChannel
+from wmr_hil.seam.schedule import PROFILE_FIELDS, ScheduledChannel
 from wmr_hil.control.signals import PLANT_CHANNELS, Measurement
 
 ACTUATOR_CHANNELS = ("tau_left", "tau_right")
@@ -85,9 +86,7 @@ class FaultSpec:
         return "?"
 
     def magnitude(self) -> ScheduledChannel:
-        return ScheduledChannel(self.channel, self.profile, self.start_s, self.end_s, self.value,
-                                self.slope_per_s, self.offset, self.amplitude, self.omega_radps,
-                                self.phase_rad, self.ramp_in_s)
+        return ScheduledChannel(self.channel, **{n: getattr(self, n) for n in PROFILE_FIELDS})
 
 
 def check_spec(f: FaultSpec) -> list[str]:
@@ -445,10 +444,7 @@ class FaultLayer(Link):
             if any(i in (6, 7) for i in idx):
                 wheels_touched = True
         if wheels_touched:  # the controller's v, omega come from the encoders
-            r, R = self._geometry()
-            wl, wr = vals[6], vals[7]
-            vals[4] = r * (wl + wr) * 0.5
-            vals[5] = r * (wl - wr) / (2.0 * R)
+            vals[4], vals[5] = body_from_wheels(vals[6], vals[7], *self._geometry())
         return type(m)(*vals)  # a Measurement, or a sensor model's Sensed
 
     def _geometry(self) -> tuple[float, float]:

@@ -22,6 +22,7 @@ from __future__ import annotations
 import math
 
 from wmr_hil.seam.link import Link
+from wmr_hil.control.kinematics import Kinematics
 from wmr_hil.control.params import InitialState, RobotParams
 from wmr_hil.control.signals import PLANT_CHANNELS, Measurement
 
@@ -34,7 +35,7 @@ def substeps(h_s: float, max_step_s: float) -> int:
 class ReferencePlant:
     """Fixed-step RK4 integrator of the WMR model. Pure: no clock, no I/O."""
 
-    __slots__ = ("m0", "i0", "r", "R", "max_step", "x", "y", "th", "v", "w", "t",
+    __slots__ = ("m0", "i0", "r", "R", "kin", "max_step", "x", "y", "th", "v", "w", "t",
                  "dm", "di", "kv", "kw", "b", "tc", "ws2", "tm", "frictionless",
                  "tau_ml", "tau_mr")
 
@@ -45,6 +46,7 @@ class ReferencePlant:
         self.i0 = robot.inertia_kgm2
         self.r = robot.wheel_radius_m
         self.R = robot.half_track_m
+        self.kin = Kinematics.of(robot)
         self.max_step = rk4_step_s
         self.t = 0.0
         self.x, self.y, self.th = initial.x_m, initial.y_m, initial.theta_rad
@@ -104,6 +106,7 @@ class ReferencePlant:
                ) -> tuple[float, float]:
         """(v', omega') with the motor torques ``tl``, ``tr`` less each wheel's friction."""
         r, R, b, tc, ws2 = self.r, self.R, self.b, self.tc, self.ws2
+        # Kinematics.wheels inlined: this runs four times per RK4 step
         wl = (v + R * w) / r
         wr = (v - R * w) / r
         fl = b * wl + tc * (wl / math.sqrt(wl * wl + ws2))
@@ -175,18 +178,8 @@ class ReferencePlant:
         self.t += h
 
     def measurement(self) -> Measurement:
-        v, w, r, R = self.v, self.w, self.r, self.R
-        return Measurement(self.t, self.x, self.y, self.th, v, w,
-                           (v + R * w) / r, (v - R * w) / r)
-
-    # truth, for scoring estimates
-    @property
-    def dv_true(self) -> float:
-        return self.kv * self.v
-
-    @property
-    def domega_true(self) -> float:
-        return self.kw * self.w
+        v, w = self.v, self.w
+        return Measurement(self.t, self.x, self.y, self.th, v, w, *self.kin.wheels(v, w))
 
 
 class ReferencePlantLink(Link):
@@ -215,8 +208,8 @@ class ReferencePlantLink(Link):
     def exchange(self, tau_left_nm: float, tau_right_nm: float, dt_s: float) -> Measurement:
         p = self.plant
         p.step(tau_left_nm, tau_right_nm, dt_s)
-        v, w, r, R = p.v, p.w, p.r, p.R
-        return Measurement(p.t, p.x, p.y, p.th, v, w, (v + R * w) / r, (v - R * w) / r)
+        v, w = p.v, p.w
+        return Measurement(p.t, p.x, p.y, p.th, v, w, *p.kin.wheels(v, w))
 
     def set_plant_input(self, channel: str, value: float) -> None:
         attr = self._attr.get(channel)

@@ -17,7 +17,7 @@ Delta_v = 0.25 v sin(t) uses sin(t), not sin(t - onset)):
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 
 @dataclass(frozen=True, slots=True)
@@ -68,6 +68,11 @@ class ScheduledChannel:
             off, amp, w, ph = self.offset, self.amplitude, self.omega_radps, self.phase_rad
             return lambda t: off + amp * sin(w * t + ph) if a <= t < b else 0.0
         return self.value_at
+
+
+#: the magnitude profile's fields, declared once (above): a fault (``FaultSpec``) and a
+#: scenario's ``[[faults]]`` entry carry the same names
+PROFILE_FIELDS: tuple[str, ...] = tuple(f.name for f in fields(ScheduledChannel))[1:]
 
 
 class Schedule:

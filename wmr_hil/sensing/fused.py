@@ -28,6 +28,7 @@ import math
 from typing import Any
 
 from wmr_hil.control.controllers import Controller, ControllerSpec
+from wmr_hil.control.kinematics import body_from_wheels
 from wmr_hil.sensing.detection import Detector, calibrate
 from wmr_hil.sensing.estimator import EstimatorSpec, PoseEstimator
 from wmr_hil.control.trajectories import Trajectory
@@ -166,11 +167,12 @@ class FusedController(Controller):
         truth = self.truth
         bias = truth.sensor_bias()
         if bias:
-            r, R = self.spec.model.wheel_radius_m, self.spec.model.half_track_m
-            wl = m.wheel_left_radps - bias.get("wheel_left_radps", 0.0)
-            wr = m.wheel_right_radps - bias.get("wheel_right_radps", 0.0)
-            v = r * (wl + wr) * 0.5 - bias.get("v_mps", 0.0)
-            w = r * (wl - wr) / (2.0 * R) - bias.get("omega_radps", 0.0)
+            model = self.spec.model
+            v, w = body_from_wheels(m.wheel_left_radps - bias.get("wheel_left_radps", 0.0),
+                                    m.wheel_right_radps - bias.get("wheel_right_radps", 0.0),
+                                    model.wheel_radius_m, model.half_track_m)
+            v -= bias.get("v_mps", 0.0)
+            w -= bias.get("omega_radps", 0.0)
         A = self.inner.A
         rb = truth.robot
         A.m = rb.mass_kg + truth.plant("delta_mass_kg")

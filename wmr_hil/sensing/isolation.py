@@ -33,6 +33,7 @@ report says "left wheel speed (slip or encoder)".
 
 from __future__ import annotations
 
+from wmr_hil.control.kinematics import wheels_from_body
 from wmr_hil.control.params import RobotParams
 
 
@@ -78,8 +79,7 @@ class Isolator:
         if t < self.t0:
             return
         if self.velocity is None:
-            dl = (dv + self.R * dw) / self.r
-            dr = (dv - self.R * dw) / self.r
+            dl, dr = wheels_from_body(dv, dw, self.r, self.R)
             if max(abs(dl), abs(dr)) > self.thr_w:
                 which = self._which(dl, dr)
                 if self._since_v is None or which != self._cand_v:

@@ -32,6 +32,7 @@ import random
 from dataclasses import dataclass, field, replace
 from typing import Any, NamedTuple
 
+from wmr_hil.control.kinematics import Kinematics
 from wmr_hil.control.params import RobotParams
 
 _TWO_PI = 2.0 * math.pi
@@ -157,11 +158,12 @@ class SensorModel:
                  "_next_pose", "_pose_period", "_latency", "_queue", "_pose",
                  "_phi_l", "_phi_r", "_c_l", "_c_r", "_prev", "_cpr", "_k_enc",
                  "_next_gyro", "_gyro_period", "_gyro_th0", "_gyro_t0", "_gyro", "_eps",
-                 "_initial_pose", "_last_wheels")
+                 "_initial_pose", "_last_wheels", "_kin")
 
     def __init__(self, spec: SensorSpec, robot: RobotParams, dt_s: float):
         self.spec = spec
         self.r, self.R = robot.wheel_radius_m, robot.half_track_m
+        self._kin = Kinematics.of(robot)
         self.dt = dt_s
         self._eps = 1e-9 * dt_s + 1e-12  # tick-time comparisons
         base = spec.seed * 4
@@ -271,6 +273,5 @@ class SensorModel:
         if wl is None:  # repeat of the last encoder reading
             wl, wr = self._last_wheels
         self._last_wheels = (wl, wr)
-        r, R = self.r, self.R
-        return Sensed(t, x, y, th, r * (wl + wr) * 0.5, r * (wl - wr) / (2.0 * R), wl, wr,
+        return Sensed(t, x, y, th, *self._kin.body(wl, wr), wl, wr,
                       pt, self._gyro[0], self._gyro[1])
