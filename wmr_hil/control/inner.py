@@ -193,11 +193,12 @@ class InnerLoop:
 
     __slots__ = ("A", "kp_v", "ki_v", "kd_v", "kp_w", "ki_w", "kd_w", "model_free",
                  "est", "int_v", "int_w", "e_v_prev", "e_w_prev", "first",
-                 "F_v", "F_w", "a_v", "a_w")
+                 "F_v", "F_w", "a_v", "a_w", "_torques")
 
     def __init__(self, A: InputMatrix, gains: dict[str, float], model_free: bool,
                  estimator: AlgebraicFEstimator | None = None):
         self.A = A
+        self._torques = A.torques  # bound once (the tick's path)
         self.kp_v, self.ki_v, self.kd_v = gains["kp_v"], gains["ki_v"], gains["kd_v"]
         self.kp_w, self.ki_w, self.kd_w = gains["kp_omega"], gains["ki_omega"], gains["kd_omega"]
         self.model_free = model_free
@@ -233,7 +234,7 @@ class InnerLoop:
             self.F_w = F_w
             a_v += v_ref_d - F_v
             a_w += w_ref_d - F_w
-        tl, tr, av_ach, aw_ach = self.A.torques(a_v, a_w)
+        tl, tr, av_ach, aw_ach = self._torques(a_v, a_w)
         self.a_v = a_v
         self.a_w = a_w
         # anti-windup: integrate unless saturated in the direction the error pushes
