@@ -34,31 +34,22 @@ from typing import Any, NamedTuple
 
 from wmr_hil.control.kinematics import Kinematics
 from wmr_hil.control.params import RobotParams
+from wmr_hil.control.signals import Measurement
 
 _TWO_PI = 2.0 * math.pi
 
 
-class Sensed(NamedTuple):
-    """A :class:`~wmr_hil.control.signals.Measurement` (same first eight fields, so the fault
-    layer's sensor faults apply to it unchanged) plus the stamps of the multirate parts.
+#: a :class:`~wmr_hil.control.signals.Measurement`'s fields (the first eight, so the fault
+#: layer's sensor faults apply to a Sensed unchanged), then the multirate parts' stamps
+Sensed = NamedTuple("Sensed", [*((f, float) for f in Measurement._fields), ("pose_t_s", float),
+                               ("gyro_radps", float), ("gyro_t_s", float)])
+Sensed.__doc__ = """A Measurement plus the stamps of the multirate parts.
 
     ``x_m, y_m, theta_rad``: the latest *delivered* pose sample, taken at ``pose_t_s``
     (``-inf`` before the first one); ``v_mps`` ... ``wheel_right_radps``: from the
     encoders at ``t_s``; ``gyro_radps``: the latest gyro sample, the mean yaw rate over
     ``(gyro_t_s - its period, gyro_t_s]`` (``gyro_t_s = -inf``: none yet, or no gyro).
     """
-
-    t_s: float
-    x_m: float
-    y_m: float
-    theta_rad: float
-    v_mps: float
-    omega_radps: float
-    wheel_left_radps: float
-    wheel_right_radps: float
-    pose_t_s: float
-    gyro_radps: float
-    gyro_t_s: float
 
 
 @dataclass(frozen=True)
