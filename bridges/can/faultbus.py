@@ -5,11 +5,12 @@ from __future__ import annotations
 
 import collections
 import time
-from typing import Any
+from typing import Any, Sequence
 
 import can
 
 from wmr_hil.exceptions import LinkConfigError, LinkInitializationError
+from wmr_hil.seam.frames import FrameFaultSpec
 
 from .settings import _ERROR_CLASSES, FORBIDDEN_INTERFACES
 from .vbus import virtual_bus
@@ -72,9 +73,9 @@ class FaultInjectingBus:
         self._pending.append(can.Message(arbitration_id=err_id, is_error_frame=True,
                                          data=bytes(8), timestamp=time.time()))
 
-    def set_frame_faults(self, rx: list[Any], tx: list[Any]) -> None:
-        """``rx``/``tx``: the fault layer's per-direction fault states (wmr_hil.seam.faults)."""
-        self._rx_faults, self._tx_faults = rx, tx
+    def set_frame_faults(self, rx: Sequence[FrameFaultSpec], tx: Sequence[FrameFaultSpec]) -> None:
+        """``rx``/``tx``: the frame faults of each direction (:mod:`wmr_hil.seam.frames`)."""
+        self._rx_faults, self._tx_faults = [s.start() for s in rx], [s.start() for s in tx]
 
     def _verdict(self, faults: list[Any], direction: str) -> tuple[str, float]:
         """What happens to the next frame: ("pass"|"drop"|"delay"|"hold", delay_s)."""

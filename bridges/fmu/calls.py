@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import ctypes
-from typing import TYPE_CHECKING
+from typing import Protocol
 
-if TYPE_CHECKING:  # pragma: no cover
-    from .link import FmuLink
+
+class LogSink(Protocol):
+    """What the FMI 2 log dispatcher hands a message to (an FmuLink)."""
+
+    def _on_log(self, status: int, category: bytes | None, message: bytes | None) -> None: ...
 
 _STATUS = ["ok", "warning", "discard", "error", "fatal", "pending"]
 
@@ -18,7 +21,7 @@ def _status_name(status: int) -> str:
 # FMI 2 logging: fmpy's variadic-logger proxy keeps ONE Python logger per process, so all
 # our FMI 2 instances share one dispatcher that routes by componentEnvironment.
 
-_LOG_SINKS: dict[int, "FmuLink"] = {}
+_LOG_SINKS: dict[int, LogSink] = {}
 _fmi2_dispatch_cb = None
 
 

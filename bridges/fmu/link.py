@@ -18,7 +18,7 @@ from typing import Any, Mapping
 
 from wmr_hil.exceptions import (LinkConfigError, LinkInitializationError, LinkOperationError,
                                 PlantError)
-from wmr_hil.seam.link import Link
+from wmr_hil.seam.link import ConfigKind, Link, PlantParameters
 from wmr_hil.control.params import InitialState, RobotParams
 from wmr_hil.control.signals import Measurement
 
@@ -39,12 +39,19 @@ class FmuLink(FmuExchange, Link):
     time_mode = "lockstep"
     #: one instance can serve run after run (``keep_instance``, :meth:`rearm`)
     reusable = True
+    cli_options = {"plant_config": "plant_config"}
+    config_kinds = (ConfigKind("plant mapping", "a plant mapping ([fmu], [commands], [measurements])",
+                               any_of=frozenset(("fmu", "commands", "measurements",
+                                                  "plant_channels")), rank=30),)
     #: ``wmr-hil validate`` on a plant mapping file (through the link registry)
     check_config = staticmethod(check_mapping_file)
 
     def __init__(self, robot: RobotParams | None = None, initial: InitialState | None = None,
                  plant_config: str | Path | Mapping[str, Any] | None = None,
-                 rk4_step_s: float = 1e-3, keep_instance: bool = False, **_ignored: object):
+                 rk4_step_s: float = 1e-3, keep_instance: bool = False,
+                 dt_s: float | None = None, mode: str = "lockstep"):
+        # dt_s, mode: the runner's common options (wmr_hil.seam.link.COMMON_OPTIONS); the
+        # FMU steps by exchange's dt and is paced by whatever clock runs it
         #: shutdown() terminates the instance but keeps it (and the extracted binary) for
         #: :meth:`rearm`; :meth:`close` frees it
         self.keep_instance = keep_instance
@@ -292,7 +299,7 @@ class FmuLink(FmuExchange, Link):
                 log.warning("FMU %s: terminate failed: %s", self.fmu_file.name, exc)
 
     def rearm(self, robot: RobotParams | None = None, initial: InitialState | None = None,
-              rk4_step_s: float | None = None, **_ignored: object) -> bool:
+              rk4_step_s: float | None = None, dt_s: float | None = None) -> bool:
         """Ready a kept instance (``keep_instance``, shut down) for another run, for this
         robot and initial state: its next :meth:`start` resets it (fmi2Reset / fmi3Reset)
         instead of extracting and instantiating again. False if it cannot be reused (not
@@ -353,6 +360,9 @@ class FmuLink(FmuExchange, Link):
     def robot_fields(self) -> frozenset[str]:
         return frozenset(p.ref.partition(".")[2] for p in self.mapping.parameters.values()
                          if p.ref is not None and p.ref.startswith("robot."))
+
+    def parameters(self) -> PlantParameters:
+        return PlantParameters(self.robot_fields(), self.mapping.source)
 
     def channel_detail(self, channel: str) -> str:
         s = self.mapping.plant_channels[channel]

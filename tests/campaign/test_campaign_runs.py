@@ -7,7 +7,7 @@ import pytest
 
 import campaign_plants
 from conftest import CONFIGS, run_cli
-from wmr_hil.seam import link as link_mod
+from wmr_hil.seam.registry import LINKS
 from wmr_hil.campaign.store import ResultStore, read_manifest, read_rows
 from wmr_hil.campaign.task import TIMING_COLUMNS, LinkPool, run_variant
 from wmr_hil.campaign.variants import load_campaign
@@ -48,7 +48,7 @@ def test_rows_carry_parameters_metrics_status_and_timing(smoke, smoke_rows):
 
 
 def test_a_run_that_raises_or_stops_is_a_row(smoke, monkeypatch):
-    monkeypatch.setitem(link_mod.BUILTIN_LINKS, "test_raise", "campaign_plants:RaisingLink")
+    monkeypatch.setitem(LINKS.builtins, "test_raise", "campaign_plants:RaisingLink")
     v = dict(smoke.variants[0], plant="test_raise")
     r = run_variant(v, LinkPool())
     assert r["status"] == "error" and r["error"].startswith("RuntimeError: test plant raised at exchange")

@@ -60,7 +60,7 @@ def test_mass_and_inertia_are_emulated_as_torque_scalings():
 
 def _pose_trace(sc, plant_link_cls, controller="ftc"):
     """Run ``sc`` on a reference-plant link class (native channels or bare)."""
-    import wmr_hil.seam.link as link_mod
+    from wmr_hil.seam.registry import LINKS
 
     rows = []
 
@@ -71,13 +71,13 @@ def _pose_trace(sc, plant_link_cls, controller="ftc"):
         def close(self, result):
             pass
 
-    old = link_mod.BUILTIN_LINKS["reference"]
+    old = LINKS.builtins["reference"]
     mod = __name__
-    link_mod.BUILTIN_LINKS["reference"] = f"{mod}:{plant_link_cls.__name__}"
+    LINKS.builtins["reference"] = f"{mod}:{plant_link_cls.__name__}"
     try:
         res = run_scenario(sc, controller, "reference", telemetry=Trace())
     finally:
-        link_mod.BUILTIN_LINKS["reference"] = old
+        LINKS.builtins["reference"] = old
     return res, rows
 
 

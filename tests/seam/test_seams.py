@@ -11,6 +11,7 @@ import pytest
 from conftest import ROOT
 from wmr_hil.exceptions import LinkInitializationError
 from wmr_hil.run import telemetry as tm
+from wmr_hil.seam.registry import TELEMETRY
 
 
 def _static_imports(path) -> list[str]:
@@ -77,7 +78,7 @@ class MemoryTelemetry:
 
 
 def test_a_registered_transport_carries_a_runs_telemetry(monkeypatch, case1):
-    monkeypatch.setitem(tm.BUILTIN_TELEMETRY, "memory", f"{__name__}:MemoryTelemetry")
+    monkeypatch.setitem(TELEMETRY.builtins, "memory", f"{__name__}:MemoryTelemetry")
     assert sys.modules[__name__].MemoryTelemetry is MemoryTelemetry
     from wmr_hil.run.runner import run_scenario
     tel = tm.TelemetryPublisher(robot_id="r9", every_n_ticks=50, transport="memory")

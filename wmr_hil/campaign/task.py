@@ -43,7 +43,7 @@ class LinkPool:
         t0 = time.perf_counter()
         self.last_reused = False
         try:
-            if not (self.reuse and getattr(link_class(name), "reusable", False)):
+            if not (self.reuse and link_class(name).reusable):
                 self.made += 1
                 return make_link(name, **kwargs)
             key = json.dumps([name, {k: v for k, v in kwargs.items() if k not in _PER_RUN}],
@@ -51,12 +51,12 @@ class LinkPool:
             link = self._links.get(key)
             per_run = {k: kwargs[k] for k in _PER_RUN if k in kwargs}
             if link is not None:
-                if link.rearm(**per_run):  # type: ignore[attr-defined]
+                if link.rearm(**per_run):
                     self.reused += 1
                     self.last_reused = True
                     return link
                 self._links.pop(key)
-                link.close()  # type: ignore[attr-defined]
+                link.close()
             link = make_link(name, keep_instance=True, **kwargs)
             self._links[key] = link
             self.made += 1
@@ -67,7 +67,7 @@ class LinkPool:
     def close(self) -> None:
         links, self._links = list(self._links.values()), {}
         for link in links:
-            link.close()  # type: ignore[attr-defined]
+            link.close()
 
 
 _LOCAL = threading.local()

@@ -23,7 +23,7 @@ from wmr_hil.config.scenario import ControllerModel, RobotModel, Scenario, Scena
     load_scenario, scenario_problems
 from wmr_hil.config.inputs import read_toml
 from wmr_hil.exceptions import ConfigError
-from wmr_hil.seam.link import available_links
+from wmr_hil.seam.registry import LINKS
 from wmr_hil.resources import resolve_scenario
 from wmr_hil.campaign.paths import check_path, parse_path, set_path
 from wmr_hil.campaign.spec import CampaignFile, Distribution, Target, load_campaign_file
@@ -196,7 +196,7 @@ def load_campaign(path: str | Path) -> Campaign:
             base_files[str(Path(f).resolve())] = _sha(Path(f))
         bases.append({"label": name, "path": str(sp), "data": sraw,
                       "robot": read_toml(sc.robot_path, "robot"), "controllers": ctrl_raw, "scenario": sc})
-    links = available_links()
+    links = LINKS.names()
     for j, plant in enumerate(c.plants):
         if plant not in links:
             problems.append(f"campaign.plants[{j}]: unknown link {plant!r}; known links are: {', '.join(links)}")

@@ -12,8 +12,10 @@ from __future__ import annotations
 
 import argparse
 import os
+from typing import Any
 
-from wmr_hil.exceptions import BadInputError
+from wmr_hil.exceptions import BadInputError, LinkInitializationError
+from wmr_hil.seam.link import CLI_FLAGS, link_class
 from wmr_hil.config.inputs import check_input_file, check_output_dir, check_output_file
 
 #: the defaults of the flags whose explicit use is checked (None in the parser)
@@ -21,9 +23,6 @@ RUN_DEFAULTS = {"spin_margin_us": 300.0, "watchdog_ms": 100.0, "telemetry_every"
                 "robot_id": "wmr1"}
 REALTIME_ONLY = ("rt_priority", "cpu", "spin_margin_us", "watchdog_ms")
 TELEMETRY_ONLY = ("telemetry_every", "telemetry_listen", "telemetry_config", "robot_id")
-#: plants that take a transport settings file (--link-config) and a plant file
-LINK_CONFIG_PLANTS = ("can", "zenoh")
-PLANT_CONFIG_PLANTS = ("fmu", "can", "zenoh")
 
 
 def _flag(name: str) -> str:
@@ -34,27 +33,44 @@ def _given(args: argparse.Namespace, name: str) -> bool:
     return getattr(args, name, None) is not None
 
 
+def plants_taking(flag_dest: str) -> list[str]:
+    """The registered links that declare a CLI flag (``Link.cli_options``), for messages;
+    a link that cannot be imported here is left out."""
+    from wmr_hil.seam.registry import LINKS
+    out = []
+    for name in LINKS.names():
+        try:
+            if flag_dest in link_class(name).cli_options:
+                out.append(name)
+        except LinkInitializationError:
+            continue
+    return out
+
+
+def _refuse_flag(plant: str, dest: str, why: str) -> BadInputError:
+    flag = CLI_FLAGS[dest]
+    return BadInputError(f"{flag}: plant '{plant}' {why}, so it would do nothing; it is for "
+                         f"--plant {' or '.join(plants_taking(dest)) or '(none installed)'}")
+
+
 def check_common(args: argparse.Namespace) -> None:
     """Flags of ``run`` and ``compare`` that need no scenario: files and output paths."""
     for name in ("robot", "controllers"):
         if _given(args, name):
             check_input_file(getattr(args, name), _flag(name))
     plant = args.plant
+    takes = link_class(plant).cli_options
     if _given(args, "link_config"):
-        if plant not in LINK_CONFIG_PLANTS:
-            raise BadInputError(
-                f"--link-config: plant '{plant}' has no transport to configure, so the file "
-                f"would do nothing; it is for --plant {' or '.join(LINK_CONFIG_PLANTS)}")
+        if "link_config" not in takes:
+            raise _refuse_flag(plant, "link_config", "has no transport to configure")
         check_input_file(args.link_config, "--link-config")
     if _given(args, "plant_config"):
-        if plant not in PLANT_CONFIG_PLANTS:
-            raise BadInputError(
-                f"--plant-config: plant '{plant}' is the pure-Python plant and takes no plant "
-                f"file, so it would do nothing; it is for --plant {', '.join(PLANT_CONFIG_PLANTS)}")
+        if "plant_config" not in takes:
+            raise _refuse_flag(plant, "plant_config", "takes no plant file")
         _check_plant_config(args.plant_config)
     if _given(args, "can_log"):
-        if plant != "can":
-            raise BadInputError(f"--can-log: plant '{plant}' has no CAN bus to record; it is for --plant can")
+        if "can_log" not in takes:
+            raise _refuse_flag(plant, "can_log", "has no CAN bus to record")
         if os.path.splitext(args.can_log)[1].lower() not in (".blf", ".asc", ".log"):
             raise BadInputError(f"--can-log: must end in .blf, .asc or .log, got {args.can_log!r}")
         check_output_file(args.can_log, "--can-log")
@@ -70,6 +86,13 @@ def check_common(args: argparse.Namespace) -> None:
             raise BadInputError("--format mcap: --plot draws from the CSV recordings; use --format both")
     if _given(args, "plot"):
         check_output_dir(args.plot, "--plot")
+
+
+def plant_options(args: argparse.Namespace) -> dict[str, Any]:
+    """The link options the CLI's flags give (``Link.cli_options``: flag -> keyword)."""
+    takes = link_class(args.plant).cli_options
+    return {kw: getattr(args, dest) for dest, kw in takes.items()
+            if getattr(args, dest, None)}
 
 
 def _check_plant_config(value: str) -> None:

@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import json
-import math
 import sys
 from pathlib import Path
 from typing import Any
@@ -15,108 +13,8 @@ from wmr_hil.sensing.sensors import PRESETS as SENSOR_PRESETS
 from wmr_hil.exceptions import BadInputError, RunStopped, WmrHilError
 from wmr_hil.config.inputs import number
 from wmr_hil.run.stopping import StopSignals
-
-PLANTS = ("reference", "fmu", "can", "zenoh")
-
-
-def _fmt(v: Any, width: int = 12) -> str:
-    if v is None:
-        return "-".rjust(width)
-    if isinstance(v, float):
-        return (f"{v:.4g}" if abs(v) >= 1e-3 or v == 0 else f"{v:.3e}").rjust(width)
-    return str(v).rjust(width)
-
-
-def format_table(doc: dict[str, Any]) -> str:
-    keys = ("rmse_x_m", "rmse_y_m", "rmse_theta_rad", "rmse_position_m",
-            "max_position_error_m", "rmse_position_after_fault_m")
-    heads = ("rmse x [m]", "rmse y [m]", "rmse θ [rad]", "rmse pos [m]", "max pos [m]",
-             "after fault")
-    sens = doc.get("sensors")
-    oracle = doc.get("ratio_to_oracle_of")
-    lines = [f"scenario {doc['scenario']} on plant '{doc.get('plant', '?')}'",
-             *plant_lines(doc), *([f"  sensors: {sens}"] if sens else []),
-             "controller".ljust(11) + "".join(h.rjust(13) for h in heads)
-             + ("   x oracle" if oracle else "") + "  false/h  detected [s]  isolated"]
-    for name, m in doc["controllers"].items():
-        iso = m.get("isolation_channel")
-        iso_s = f"{iso} at {m['isolation_time_s']:.3f} s" if iso else "-"
-        fa = m.get("false_alarms_per_hour")
-        line = (name.ljust(11) + "".join(_fmt(m.get(k), 13) for k in keys)
-                + (_fmt(m.get("ratio_to_oracle"), 11) if oracle else "")
-                + _fmt(fa, 9) + _fmt(m.get("detection_time_s"), 14) + "  " + iso_s)
-        if m.get("completed") is False:
-            line += f"  [stopped at tick {m.get('ticks')}: {m.get('stop_reason')}]"
-        lines.append(line)
-    obs = doc.get("observer") or {}
-    if obs.get("fault_onset_s") is not None:
-        det = obs.get("fault_detection_time_s")
-        delay = f" ({(det - obs['fault_onset_s']) * 1e3:.1f} ms after onset)" if det is not None else ""
-        lines.append(
-            f"observer ({obs.get('controller', '-')}): onset {obs['fault_onset_s']} s, detected at "
-            f"{_fmt(det, 0).strip()} s{delay}; rmse Δv̂ {_fmt(obs.get('rmse_dv_estimate_mps'), 0).strip()} m/s, "
-            f"rmse Δω̂ {_fmt(obs.get('rmse_domega_estimate_radps'), 0).strip()} rad/s")
-    return "\n".join(lines)
-
-
-def plant_lines(doc: dict[str, Any]) -> list[str]:
-    """The table header's plant lines: the FMU in use, and how each plant channel of the
-    scenario is realised on it (native, emulated)."""
-    out = []
-    fmu = (doc.get("plant_info") or {}).get("fmu")
-    if fmu:
-        tok = ("guid", fmu["guid"]) if "guid" in fmu else ("instantiationToken", fmu.get("instantiation_token"))
-        note = (doc["plant_info"].get("plant_note") or "")
-        out.append(f"  FMU: {fmu['model_name']} (FMI {fmu['fmi_version']}, {tok[0]} {tok[1]}), "
-                   f"{fmu['path']}; mapping {doc['plant_info'].get('mapping')}"
-                   + (f" ({note})" if note else ""))
-    info = doc.get("plant_info") or {}
-    if not fmu and info.get("served_plant"):  # a bus node serving the reference plant, or external
-        note = info.get("plant_note")
-        out.append(f"  plant behind the {info.get('link')} link: {info['served_plant']}"
-                   + (f" ({note})" if note else ""))
-    if info.get("profile"):
-        pose = info.get("pose_source")
-        src = (f"localisation node {info.get('pose_node_id')}" if pose == "can" else
-               f"the state estimator's wheel odometry from the drives' {info.get('odometry_input')}")
-        out.append(f"  CAN: profile {info['profile']}, {info.get('mode')}, {info.get('interface')} "
-                   f"'{info.get('channel')}'; pose source {pose} ({src})")
-    for ch, r in (doc.get("realisation") or {}).items():
-        line = f"  {ch} ({', '.join(r['declared_in'])}): {r['detail']}"
-        out.append(line + (f"; {r['note']}" if r.get("note") else ""))
-    return out
-
-
-def _json_default(o: Any) -> Any:
-    if isinstance(o, Path):
-        return str(o)
-    raise TypeError(type(o))
-
-
-def _clean(o: Any) -> Any:
-    if isinstance(o, float) and not math.isfinite(o):
-        return None
-    if isinstance(o, dict):
-        return {k: _clean(v) for k, v in o.items()}
-    if isinstance(o, (list, tuple)):
-        return [_clean(v) for v in o]
-    return o
-
-
-def write_json(path: str | Path, doc: dict[str, Any]) -> None:
-    Path(path).write_text(json.dumps(_clean(doc), indent=2, default=_json_default) + "\n",
-                          encoding="utf-8")
-
-
-def _plant_options(args: argparse.Namespace) -> dict[str, Any]:
-    opts: dict[str, Any] = {}
-    if getattr(args, "plant_config", None):
-        opts["plant_config"] = args.plant_config
-    if getattr(args, "link_config", None):  # zenoh's transport settings are its session file
-        opts["session_config" if args.plant == "zenoh" else "link_config"] = args.link_config
-    if getattr(args, "can_log", None):
-        opts["log_file"] = args.can_log
-    return opts
+from wmr_hil.seam.registry import LINKS
+from wmr_hil.cli.report import format_table, write_json
 
 
 def _load(args: argparse.Namespace, scenario: str | None = None):
@@ -130,7 +28,7 @@ def _load(args: argparse.Namespace, scenario: str | None = None):
 
 
 def cmd_run(args: argparse.Namespace, stop: StopSignals) -> int:
-    from wmr_hil.cli.checks import check_common, check_run
+    from wmr_hil.cli.checks import check_common, check_run, plant_options
     from wmr_hil.run.runner import run_scenario
     with stop.interruptible():
         sc = _load(args)
@@ -157,7 +55,7 @@ def cmd_run(args: argparse.Namespace, stop: StopSignals) -> int:
                                                every_n_ticks=args.telemetry_every, listen=listen)
             print(f"telemetry: zenoh key '{telemetry.key}' every {args.telemetry_every} ticks; "
                   f"connect to {telemetry.endpoint}", file=sys.stderr)
-        res = run_scenario(sc, args.controller, args.plant, _plant_options(args), args.record,
+        res = run_scenario(sc, args.controller, args.plant, plant_options(args), args.record,
                            record_format=args.format or "csv",
                            duration_s=args.duration, realtime=args.realtime, clock=clock,
                            watchdog_timeout_s=args.watchdog_ms / 1e3, telemetry=telemetry,
@@ -202,7 +100,8 @@ def cmd_run(args: argparse.Namespace, stop: StopSignals) -> int:
 
 
 def cmd_compare(args: argparse.Namespace, stop: StopSignals) -> int:
-    from wmr_hil.cli.checks import check_common, check_controllers_list, check_unique_scenarios
+    from wmr_hil.cli.checks import (check_common, check_controllers_list, check_unique_scenarios,
+                                    plant_options)
     from wmr_hil.exceptions import LinkInitializationError
     from wmr_hil.run.recording import recording_name
     from wmr_hil.run.runner import compare
@@ -230,7 +129,7 @@ def cmd_compare(args: argparse.Namespace, stop: StopSignals) -> int:
         if args.plot and record is None:
             record = Path(args.plot) / "recordings"
         try:
-            doc = compare(sc, sc_names, args.plant, _plant_options(args), record, stop=stop,
+            doc = compare(sc, sc_names, args.plant, plant_options(args), record, stop=stop,
                           record_format=args.format or "csv")
         except RunStopped as exc:  # a signal while setting up, nothing ran
             stopped = exc.reason
@@ -334,7 +233,7 @@ def _add_scenario_args(p: argparse.ArgumentParser, many: bool = False) -> None:
     else:
         p.add_argument("scenario", help="scenario file or packaged scenario name, e.g. case2 "
                                         "('wmr-hil scenarios' lists them)")
-    p.add_argument("--plant", choices=PLANTS, default="fmu",
+    p.add_argument("--plant", choices=LINKS.names(), default="fmu",
                    help="plant link (default: fmu, the project's own plant FMU, built on first "
                         "use; reference: the pure-Python plant)")
     p.add_argument("--plant-config", help="plant mapping file of the FMU (fmu, and the FMU a "
@@ -430,16 +329,24 @@ def build_parser() -> argparse.ArgumentParser:
     d.set_defaults(func=cmd_drives_check)
 
     p = sub.add_parser("bridge", help="run a plant node on a bus (CAN, zenoh, CiA 402, ODrive)")
-    bsub = p.add_subparsers(dest="bridge", required=True)
-    for mod in ("can", "zenoh"):
-        try:
-            module = __import__(f"wmr_hil.bridges.{mod}", fromlist=["register_cli"])
-        except ImportError:
-            continue
-        reg = getattr(module, "register_cli", None)
-        if reg is not None:
-            reg(bsub)
+    add_bridge_commands(p.add_subparsers(dest="bridge", required=True))
     return ap
+
+
+def add_bridge_commands(bsub: Any) -> None:
+    """``wmr-hil bridge NAME``: the node processes the registered links offer
+    (``Link.node_cli``); a link that cannot be imported here (an optional transport not
+    installed) offers none."""
+    from wmr_hil.exceptions import LinkInitializationError
+    from wmr_hil.seam.link import link_class
+    from wmr_hil.seam.registry import load_target
+    for name in LINKS.names():
+        try:
+            target = link_class(name).node_cli
+            if target is not None:
+                load_target(target, f"bridge {name}")(bsub)
+        except LinkInitializationError:
+            continue
 
 
 def main(argv: list[str] | None = None) -> int:

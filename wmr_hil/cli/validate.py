@@ -3,15 +3,12 @@ would check it, without running anything.
 
 - a scenario (``duration_s``, ``trajectory``, ``[[faults]]`` ...): :func:`~wmr_hil.config.scenario.load_scenario`
   with the robot and controllers files it uses;
-- a plant mapping (``[fmu]``, ``[commands]``, ``[measurements]``): against its FMU's model
-  description (names, causality, variability, types, units), through the ``fmu`` link;
-- a CAN link config (``[bus]``, ``[nodes]``, ``[link]``) or a ``.dbc``: through the ``can`` link;
-- a zenoh session config (``.json5``) or the zenoh key table (``[keys]`` + ``[wire]``):
-  through the ``zenoh`` link;
+- every config file kind a link declares (``Link.config_kinds``, read through the link
+  registry, plug-ins included), checked by the link class's ``check_config``: a plant
+  mapping against its FMU's model description (``fmu``), a CAN link config or a ``.dbc``
+  (``can``), a zenoh session config (``.json5``) or key table (``zenoh``) ...;
 - a robot file (Table 1's fields) or a controllers file (``[controllers]``);
 - a campaign file (``[campaign]``): expanded into its runs, each variant validated.
-
-Links are reached through the link registry (``check_config`` of the link class).
 """
 
 from __future__ import annotations
@@ -20,7 +17,8 @@ import tomllib
 from pathlib import Path
 from typing import Any, Callable
 
-from wmr_hil.exceptions import ConfigError
+from wmr_hil.exceptions import ConfigError, LinkInitializationError
+from wmr_hil.seam.link import ConfigKind
 
 _SCENARIO_KEYS = {"name", "duration_s", "trajectory", "initial", "evaluation", "faults",
                   "model_error", "control_rate_hz", "isolation"}
@@ -31,6 +29,22 @@ def _via_link(link: str) -> Callable[[Path], dict[str, Any]]:
         from wmr_hil.seam.link import link_class
         return link_class(link).check_config(path)
     return check
+
+
+def link_kinds() -> list[tuple[ConfigKind, str]]:
+    """Every config file kind the registered links declare, with the link's name, in the
+    order they are tried. A link that cannot be imported here (an optional transport not
+    installed) declares nothing."""
+    from wmr_hil.seam.link import link_class
+    from wmr_hil.seam.registry import LINKS
+    out = []
+    for name in LINKS.names():
+        try:
+            cls = link_class(name)
+        except LinkInitializationError:
+            continue
+        out.extend((kind, name) for kind in cls.config_kinds)
+    return sorted(out, key=lambda kn: (kn[0].rank, kn[1]))
 
 
 def _scenario(path: Path) -> dict[str, Any]:
@@ -65,20 +79,18 @@ def _campaign(path: Path) -> dict[str, Any]:
         f"{c.name}: {len(c.variants)} run(s) over {', '.join(c.swept) or 'no swept field'}"]}
 
 
-def recognise(path: Path, data: dict[str, Any] | None) -> tuple[str, Callable[[Path], dict[str, Any]]]:
-    """What a file is, from its suffix and its top-level keys."""
+def recognise(path: Path, data: dict[str, Any] | None,
+              kinds: list[tuple[ConfigKind, str]] | None = None
+              ) -> tuple[str, Callable[[Path], dict[str, Any]]]:
+    """What a file is, from its suffix and its top-level keys: a kind a link declares
+    (``kinds``, default :func:`link_kinds`), or one of wmr-hil's own files."""
+    kinds = link_kinds() if kinds is None else kinds
     suffix = path.suffix.lower()
-    if suffix == ".json5":
-        return "zenoh session config", _via_link("zenoh")
-    if suffix == ".dbc":
-        return "CAN database", _via_link("can")
     keys = set(data or {})
-    if keys & {"fmu", "commands", "measurements", "plant_channels"}:
-        return "plant mapping", _via_link("fmu")
-    if {"keys", "wire"} <= keys:
-        return "zenoh key table", _via_link("zenoh")
-    if keys & {"bus", "nodes", "link"} and not keys & _SCENARIO_KEYS:
-        return "CAN link config", _via_link("can")
+    for kind, link in kinds:
+        if kind.matches(suffix, None if data is None else keys) \
+                and not (kind.not_in_scenario and keys & _SCENARIO_KEYS):
+            return kind.label, _via_link(link)
     if "campaign" in keys:
         return "campaign file", _campaign
     if "controllers" in keys:
@@ -90,10 +102,10 @@ def recognise(path: Path, data: dict[str, Any] | None) -> tuple[str, Callable[[P
         return "robot file", _robot
     raise ConfigError(
         f"not a file 'wmr-hil validate' knows: top-level keys {', '.join(sorted(keys)) or 'none'}; "
-        "expected a scenario (name, duration_s, trajectory, faults ...), a plant mapping "
-        "([fmu], [commands], [measurements]), a CAN link config ([bus], [nodes], [link]) or "
-        "a .dbc, a zenoh session config (.json5) or key table ([keys], [wire]), a robot file, "
-        "a controllers file ([controllers]) or a campaign file ([campaign])", source=str(path))
+        "expected a scenario (name, duration_s, trajectory, faults ...), "
+        + "".join(f"{kind.hint}, " for kind, _ in kinds)
+        + "a robot file, a controllers file ([controllers]) or a campaign file ([campaign])",
+        source=str(path))
 
 
 def validate_file(arg: str) -> dict[str, Any]:
@@ -102,7 +114,8 @@ def validate_file(arg: str) -> dict[str, Any]:
     from wmr_hil.resources import resolve_scenario
     path = resolve_scenario(arg)  # a path that exists, or a packaged scenario's name
     data = None
-    if path.suffix.lower() not in (".json5", ".dbc"):
+    kinds = link_kinds()
+    if not any(path.suffix.lower() in kind.suffixes for kind, _ in kinds):  # else not TOML
         try:
             data = tomllib.loads(read_text(path, str(path)))
         except tomllib.TOMLDecodeError as exc:
@@ -110,7 +123,7 @@ def validate_file(arg: str) -> dict[str, Any]:
                 f"not valid TOML: {exc}; a string value (an FMU variable name, a path) must be "
                 f"quoted, x_m = {{ variable = \"body.pos.x\" }}, and so must a key with dots in "
                 f"it, \"body.mass\" = \"robot.mass_kg\"", source=str(path)) from None
-    kind, check = recognise(path, data)
+    kind, check = recognise(path, data, kinds)
     report = check(path)
     report.setdefault("kind", kind)
     return report

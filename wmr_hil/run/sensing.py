@@ -12,6 +12,7 @@ from wmr_hil.sensing.detection import (detection_report, fault_windows, min_dete
 from wmr_hil.exceptions import ConfigError, LinkConfigError
 from wmr_hil.sensing.fused import FusedController, make_fused
 from wmr_hil.control.oracle import TruthHandle
+from wmr_hil.seam.link import Link
 from wmr_hil.sensing.sensors import SensorModel
 
 #: what ``compare`` runs by default: the paper's three and the oracle (the floor every
@@ -45,24 +46,22 @@ PLANT_PHYSICS = ("wheel_viscous_friction_nms", "wheel_coulomb_friction_nm",
                  "coulomb_smoothing_radps", "motor_time_constant_s")
 
 
-def check_plant(sc: Any, link: Any, plant: str) -> None:
+def check_plant(sc: Any, link: Link, plant: str) -> None:
     """Refuse (exit 2) a robot with friction or motor lag on an FMU whose mapping does not
     set them: that plant would silently run without (another robot than the file says)."""
-    params = getattr(getattr(link, "mapping", None), "parameters", None)
+    params = link.parameters()
     if params is None:  # the reference plant and the bus nodes take the robot whole
         return
     rb = sc.robot
     if rb.frictionless:
         return
-    refs = {getattr(v, "ref", None) for v in params.values()}
-    missing = [f for f in PLANT_PHYSICS if f"robot.{f}" not in refs
+    missing = [f for f in PLANT_PHYSICS if f not in params.robot_fields
                and (f != "coulomb_smoothing_radps" or rb.wheel_coulomb_friction_nm != 0.0)
                and getattr(rb, f) != 0.0]
     if missing:
-        src = getattr(link.mapping, "source", "the plant mapping")
         raise LinkConfigError(
             f"robot: {', '.join(f'{f} = {getattr(rb, f)!r}' for f in missing)} "
-            f"({sc.robot_path}) not realised by plant '{plant}': {src} maps no FMU parameter "
+            f"({sc.robot_path}) not realised by plant '{plant}': {params.source} maps no FMU parameter "
             f"from {', '.join('robot.' + f for f in missing)}; map them under [parameters], "
             "or use a robot file without friction and motor lag (configs/robot.toml)")
 

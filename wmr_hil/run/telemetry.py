@@ -5,9 +5,9 @@ every ``every_n_ticks`` ticks) and :meth:`TelemetryPublisher.close` with the res
 end; other code can call :meth:`publish` with plain floats and dicts. Messages are JSON on
 ``wmr/<robot>/telemetry`` (docs/zenoh.md).
 
-The transport is found by name, like a link (:func:`wmr_hil.seam.link.resolve_named`): the
-built-in ``zenoh`` publisher is imported only when one is created, and a third party adds
-another through the ``wmr_hil.telemetry`` entry-point group. A transport class takes
+The transport is found by name in :data:`wmr_hil.seam.registry.TELEMETRY`: the built-in
+``zenoh`` publisher is imported only when one is created, and a third party adds another
+through the ``wmr_hil.telemetry`` entry-point group. A transport class takes
 ``(session_config, robot_id, every_n_ticks, listen=, connect=)`` and offers ``publish``,
 ``send``, ``close``, ``published``, ``endpoint`` and ``key``.
 """
@@ -17,20 +17,12 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from wmr_hil.seam.link import resolve_named
-
-#: Built-in telemetry transports: name -> "module:Class", imported lazily.
-BUILTIN_TELEMETRY: dict[str, str] = {
-    "zenoh": "wmr_hil.bridges.zenoh:ZenohTelemetryPublisher",
-}
-
-#: Third parties add telemetry transports through this entry-point group.
-ENTRY_POINT_GROUP = "wmr_hil.telemetry"
+from wmr_hil.seam.registry import TELEMETRY
 
 
 def telemetry_class(name: str) -> type:
-    """Resolve a telemetry transport name to its publisher class."""
-    return resolve_named(name, BUILTIN_TELEMETRY, ENTRY_POINT_GROUP, "telemetry", "transport")
+    """A telemetry transport name to its publisher class (through the registry)."""
+    return TELEMETRY.load(name)
 
 
 class TelemetryPublisher:
@@ -39,7 +31,7 @@ class TelemetryPublisher:
     ``session_config``: a zenoh session file (default configs/zenoh/session.json5, loopback
     only; the publisher listens on a free ``tcp/127.0.0.1`` port, ``self.endpoint``, for
     watchers to connect to). ``listen``/``connect`` override the file's endpoints.
-    ``transport``: a name in :data:`BUILTIN_TELEMETRY` or the entry-point group.
+    ``transport``: a name in :data:`~wmr_hil.seam.registry.TELEMETRY`.
     """
 
     def __init__(self, session_config: str | Path | None = None, robot_id: str = "wmr1",

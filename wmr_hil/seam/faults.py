@@ -22,9 +22,11 @@ import collections
 import math
 import random
 from dataclasses import dataclass, field
-from typing import Any, Iterable
+from typing import Any, Iterable, Mapping
 
 from wmr_hil.exceptions import ConfigError, UnsupportedChannelError
+from wmr_hil.seam.frames import (BusFaultCapable, FrameFaultCapable, FrameFaultSpec,
+                                   burst_lost)
 from wmr_hil.seam.link import Link
 from wmr_hil.control.kinematics import body_from_wheels
 from wmr_hil.control.params import RobotParams
@@ -146,17 +148,14 @@ class _Active:
         else:
             self.idx = ()
 
-    def lost(self) -> bool:
-        """Per-tick loss decision (random, or in bursts)."""
-        if self.kind == "burst_loss" or self.spec.burst_length > 1:
-            if self.burst_left > 0:
-                self.burst_left -= 1
-                return True
-            if self.rng.random() < self.p:
-                self.burst_left = self.spec.burst_length - 1
-                return True
-            return False
-        return self.rng.random() < self.p
+    #: per-tick loss decision (random, or in bursts), as a bus decides per frame
+    lost = burst_lost
+
+
+def frame_fault(f: FaultSpec, direction: str) -> FrameFaultSpec:
+    """A bus fault of the scenario as the public frame-fault spec a link applies."""
+    return FrameFaultSpec(f.kind, direction, f.start_s, f.end_s, f.probability,  # type: ignore[arg-type]
+                          f.burst_length, f.delay_s, f.seed)
 
 
 def _summed(fns: list) -> Any:
@@ -217,13 +216,13 @@ class FaultLayer(Link):
         #: on a CAN bus in a wall-clock run the bus faults act on frames, through the
         #: link's python-can bus wrapper; elsewhere (and in lockstep, where a lost SYNC
         #: would stop the plant's time) on the samples
-        self.frame_level = bool(bus) and hasattr(inner, "install_frame_faults") \
+        self.frame_level = bool(bus) and isinstance(inner, FrameFaultCapable) \
             and inner.time_mode == "wall"
-        self._frame_counts: dict[str, int] = {}
+        self._frame_counts: Mapping[str, int] = {}
         if self.frame_level:
-            self._frame_counts = inner.install_frame_faults(
-                [_Active(f, dt_s, stream=1) for f in bus],
-                [_Active(f, dt_s) for f in bus if f.kind != "reorder"])
+            self._frame_counts = inner.install_frame_faults(  # type: ignore[union-attr]
+                [frame_fault(f, "rx") for f in bus],
+                [frame_fault(f, "tx") for f in bus if f.kind != "reorder"])
             bus = []
         self._bus_out = [_Active(f, dt_s) for f in bus if f.kind != "reorder"]
         self._bus = [_Active(f, dt_s, stream=1) for f in bus]
@@ -236,13 +235,13 @@ class FaultLayer(Link):
         self.counters = collections.Counter()
         self._can_due = sorted(((f.start_s, f.kind) for f in self._can), reverse=True)
         if self._can:
-            self.inner.install_bus_faults(self._can)  # type: ignore[attr-defined]
+            self.inner.install_bus_faults(tuple(f.kind for f in self._can))  # type: ignore[attr-defined]
 
     def _check_link(self, scenario: str | None) -> None:
         """Refuse at start what this link cannot carry; decide what is emulated."""
         self.realisation = realise(self.specs, self.inner, self.robot, scenario)
         can_faults = [f for f in self.specs if f.category == "bus" and f.kind in CAN_BUS_KINDS]
-        if can_faults and not hasattr(self.inner, "install_bus_faults"):
+        if can_faults and not isinstance(self.inner, BusFaultCapable):
             kinds = ", ".join(sorted({f.kind for f in can_faults}))
             where = ", ".join(f.where for f in can_faults)
             raise UnsupportedChannelError(

@@ -13,25 +13,62 @@ clock and :meth:`Link.exchange` sends the command and returns the freshest measu
 
 from __future__ import annotations
 
-import importlib
+import inspect
 from abc import ABC, abstractmethod
-from importlib.metadata import entry_points
-from typing import Any, ClassVar
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, ClassVar, Mapping
 
-from wmr_hil.exceptions import LinkInitializationError, UnsupportedChannelError
+from wmr_hil.exceptions import LinkConfigError, UnsupportedChannelError
 from wmr_hil.control.signals import Measurement
+from wmr_hil.seam.registry import LINKS
 
-#: Built-in links: name -> "module:Class". Imported lazily, so a missing optional
-#: transport (zenoh, CAN) only matters to whoever asks for it.
-BUILTIN_LINKS: dict[str, str] = {
-    "reference": "wmr_hil.seam.reference:ReferencePlantLink",
-    "fmu": "wmr_hil.bridges.fmu:FmuLink",
-    "can": "wmr_hil.bridges.can:CanLink",
-    "zenoh": "wmr_hil.bridges.zenoh:ZenohLink",
-}
+#: the options the runner gives every link (``make_link(name, robot=, initial=, dt_s=,
+#: rk4_step_s=)``, and ``mode="wall"`` on ``--realtime``); each link's ``__init__``
+#: takes them by name, whether it uses them or not. Anything else a link takes is its own
+#: and is declared in its signature: an option no link declares is refused by name.
+COMMON_OPTIONS = ("robot", "initial", "dt_s", "rk4_step_s", "mode")
+#: the CLI flags a link may take (``Link.cli_options`` keys): the flag's dest -> the flag
+CLI_FLAGS = {"plant_config": "--plant-config", "link_config": "--link-config",
+             "can_log": "--can-log"}
 
-#: Third parties add links through this entry-point group.
-ENTRY_POINT_GROUP = "wmr_hil.link"
+
+@dataclass(frozen=True)
+class ConfigKind:
+    """A kind of config file a link checks (``wmr-hil validate`` recognises it by this).
+
+    A file is of this kind when its suffix is one of ``suffixes`` (such files are not read
+    as TOML), or else when its TOML top-level keys include one of ``any_of`` and all of
+    ``all_of``. ``not_in_scenario``: a file that also has a scenario's top-level keys is a
+    scenario, not this. Kinds are tried in ``rank`` order (lower first, then by link
+    name); a plug-in's default rank comes after every built-in kind.
+    """
+
+    label: str
+    #: how the file is told, for the refusal of an unknown file ("[bus], [nodes], [link]")
+    hint: str
+    suffixes: tuple[str, ...] = ()
+    any_of: frozenset[str] = frozenset()
+    all_of: frozenset[str] = frozenset()
+    not_in_scenario: bool = False
+    rank: int = 100
+
+    def matches(self, suffix: str, keys: set[str] | None) -> bool:
+        if self.suffixes:
+            return suffix.lower() in self.suffixes
+        if keys is None:
+            return False
+        return (not self.any_of or bool(keys & self.any_of)) and self.all_of <= keys \
+            and bool(self.any_of or self.all_of)
+
+
+@dataclass(frozen=True)
+class PlantParameters:
+    """The robot-file fields a plant's own configuration sets (an FMU's ``[parameters]``
+    mapped from ``robot.<field>``), and where that configuration is (for messages)."""
+
+    robot_fields: frozenset[str]
+    source: str
 
 
 class Link(ABC):
@@ -47,7 +84,42 @@ class Link(ABC):
     #: (a third-party FMU, real drives). Decides whether an emulation is exact.
     rigid_body: bool | None = None
 
+    # -- what the front ends need to know (declared here, read through the registry) -----
+    #: the CLI flags this link takes: flag dest (a key of :data:`CLI_FLAGS`) -> the
+    #: keyword of ``__init__`` the value goes to. A flag the link does not declare is
+    #: refused (it would do nothing).
+    cli_options: ClassVar[Mapping[str, str]] = {}
+    #: ``"module:function"``: ``function(subparsers)`` adds this link's own node
+    #: process(es) as ``wmr-hil bridge`` subcommands. None: no node of its own.
+    node_cli: ClassVar[str | None] = None
+    #: the config files ``wmr-hil validate`` hands to :meth:`check_config`
+    config_kinds: ClassVar[tuple[ConfigKind, ...]] = ()
+    #: one instance can serve run after run: ``__init__`` takes ``keep_instance=True``,
+    #: and :meth:`rearm` / :meth:`close` are overridden (campaign workers keep it)
+    reusable: ClassVar[bool] = False
+
     _is_shutdown: bool = False
+
+    @classmethod
+    def check_config(cls, path: str | Path) -> dict[str, Any]:
+        """Check one of :attr:`config_kinds` without running anything: ``{"kind", "lines",
+        "warnings"}``; bad input raises a :class:`~wmr_hil.exceptions.BadInputError`."""
+        raise LinkConfigError(f"{path}: link '{cls.name}' checks no config file")
+
+    def parameters(self) -> PlantParameters | None:
+        """The robot fields the plant's own configuration sets; None: the plant takes the
+        robot file whole (the reference plant, the bus nodes)."""
+        return None
+
+    def rearm(self, robot: Any = None, initial: Any = None, rk4_step_s: float | None = None,
+              dt_s: float | None = None) -> bool:
+        """A :attr:`reusable` link, shut down: ready it for another run; False when it
+        cannot be reused (then :meth:`close` it and make another)."""
+        return False
+
+    def close(self) -> None:
+        """Release the link for good (a kept, reusable instance too)."""
+        self.shutdown()
 
     @abstractmethod
     def start(self) -> Measurement:
@@ -123,36 +195,29 @@ class Link(ABC):
         self.shutdown()
 
 
-def available_links() -> list[str]:
-    names = set(BUILTIN_LINKS)
-    names.update(ep.name for ep in entry_points(group=ENTRY_POINT_GROUP))
-    return sorted(names)
-
-
-def resolve_named(name: str, builtin: dict[str, str], group: str, what: str, kind: str) -> Any:
-    """Resolve ``name`` to an object: ``builtin`` ("module:attr", imported lazily) first,
-    then the ``group`` entry points. Errors name ``what`` (the config field) and ``kind``."""
-    target = builtin.get(name)
-    if target is None:
-        for ep in entry_points(group=group):
-            if ep.name == name:
-                return ep.load()
-        known = sorted(set(builtin) | {ep.name for ep in entry_points(group=group)})
-        raise LinkInitializationError(
-            f"{what}: unknown {kind} '{name}'; known {kind}s are: {', '.join(known)}"
-        )
-    module, _, attr = target.partition(":")
-    try:
-        mod = importlib.import_module(module)
-    except ImportError as exc:  # an optional transport not installed
-        raise LinkInitializationError(f"{what} '{name}': cannot import {module}: {exc}") from exc
-    return getattr(mod, attr)
-
-
 def link_class(name: str) -> type[Link]:
-    """Resolve a link name to its class (built-in first, then entry points)."""
-    return resolve_named(name, BUILTIN_LINKS, ENTRY_POINT_GROUP, "plant", "link")
+    """A link name to its class, through :data:`~wmr_hil.seam.registry.LINKS`."""
+    return LINKS.load(name)
 
 
-def make_link(name: str, **kwargs: Any) -> Link:
-    return link_class(name)(**kwargs)
+def link_options(cls: type[Link]) -> tuple[str, ...] | None:
+    """The options ``cls`` takes by name (None: it takes any, ``**kwargs``)."""
+    params = inspect.signature(cls.__init__).parameters.values()
+    if any(p.kind is p.VAR_KEYWORD for p in params):
+        return None
+    return tuple(p.name for p in params if p.name != "self"
+                 and p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY))
+
+
+def make_link(name: str, **options: Any) -> Link:
+    """Make link ``name`` with ``options``; an option the link does not take is refused
+    by name (:class:`~wmr_hil.exceptions.LinkConfigError`), never dropped."""
+    cls = link_class(name)
+    known = link_options(cls)
+    if known is not None:
+        unknown = sorted(set(options) - set(known))
+        if unknown:
+            raise LinkConfigError(
+                f"plant '{name}': unknown option(s) {', '.join(unknown)}; link '{name}' "
+                f"({cls.__module__}.{cls.__qualname__}) takes: {', '.join(sorted(known))}")
+    return cls(**options)

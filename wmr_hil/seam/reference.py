@@ -197,7 +197,9 @@ class ReferencePlantLink(Link):
         return {"link": self.name, "model": "pure-Python rigid-body plant (eq. 2, 9-11), RK4"}
 
     def __init__(self, robot: RobotParams, initial: InitialState, rk4_step_s: float = 1e-3,
-                 **_ignored: object):
+                 dt_s: float | None = None, mode: str = "lockstep"):
+        # dt_s, mode: the runner's common options (wmr_hil.seam.link.COMMON_OPTIONS); a
+        # lockstep plant steps by exchange's dt and is paced by whatever clock runs it
         self.plant = ReferencePlant(robot, initial, rk4_step_s)
         self._attr = {"delta_mass_kg": "dm", "delta_inertia_kgm2": "di",
                       "v_loss_frac": "kv", "omega_loss_frac": "kw"}

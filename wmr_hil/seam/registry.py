@@ -18,6 +18,17 @@ from typing import Any
 from wmr_hil.exceptions import LinkInitializationError
 
 
+def load_target(target: str, what: str) -> Any:
+    """A ``"module:attr"`` string's object, imported now; a failed import (an optional
+    transport not installed) is a :class:`LinkInitializationError` naming ``what``."""
+    module, _, attr = target.partition(":")
+    try:
+        mod = importlib.import_module(module)
+    except ImportError as exc:
+        raise LinkInitializationError(f"{what}: cannot import {module}: {exc}") from exc
+    return getattr(mod, attr)
+
+
 class Registry:
     """Names of one kind of extension, built-in first, then the entry-point group."""
 
@@ -35,6 +46,12 @@ class Registry:
         for ep in entry_points(group=self.group):
             out.setdefault(ep.name, ep)
         return out
+
+    @property
+    def builtins(self) -> dict[str, str]:
+        """The built-in table itself, name -> "module:attr" (a test may patch an entry in,
+        ``monkeypatch.setitem(LINKS.builtins, name, target)``)."""
+        return self._builtins
 
     def builtin_names(self) -> list[str]:
         return sorted(self._builtins)
@@ -70,12 +87,7 @@ class Registry:
                 raise LinkInitializationError(
                     f"{self.field} '{name}': cannot import {ep.value} (entry point of group "
                     f"{self.group}): {exc}") from exc
-        module, _, attr = target.partition(":")
-        try:
-            mod = importlib.import_module(module)
-        except ImportError as exc:  # an optional transport not installed
-            raise LinkInitializationError(f"{self.field} '{name}': cannot import {module}: {exc}") from exc
-        return getattr(mod, attr)
+        return load_target(target, f"{self.field} '{name}'")
 
     def _unknown(self, name: str) -> LinkInitializationError:
         return LinkInitializationError(

@@ -6,7 +6,7 @@ import can
 import pytest
 
 from wmr_hil.bridges.can import FaultInjectingBus
-from wmr_hil.seam.faults import FaultSpec, _Active
+from wmr_hil.seam.frames import FrameFaultSpec
 
 pytestmark = pytest.mark.can
 
@@ -34,26 +34,26 @@ def drain(bus, timeout=0.0):
 
 def test_received_frames_lost_and_corrupted(pair):
     w, b = pair
-    w.set_frame_faults([_Active(FaultSpec("bus", "loss", probability=0.5, seed=3), 1e-3, 1)], [])
+    w.set_frame_faults([FrameFaultSpec("loss", "rx", probability=0.5, seed=3)], [])
     frames(b, 200)
     got = drain(w)
     assert 60 < len(got) < 140 and got == sorted(got)
     assert w.frame_counts["rx_loss"] == 200 - len(got)
-    w.set_frame_faults([_Active(FaultSpec("bus", "corruption", probability=1.0), 1e-3, 1)], [])
+    w.set_frame_faults([FrameFaultSpec("corruption", "rx", probability=1.0)], [])
     frames(b, 5)
     assert drain(w) == [] and w.frame_counts["rx_crc_errors"] == 5
 
 
 def test_reorder_delivers_a_frame_after_the_next(pair):
     w, b = pair
-    w.set_frame_faults([_Active(FaultSpec("bus", "reorder", probability=1.0), 1e-3, 1)], [])
+    w.set_frame_faults([FrameFaultSpec("reorder", "rx", probability=1.0)], [])
     frames(b, 4)
     assert drain(w) == [1, 0, 3, 2]
 
 
 def test_delay_holds_frames_back(pair):
     w, b = pair
-    w.set_frame_faults([_Active(FaultSpec("bus", "delay", delay_s=0.05), 1e-3, 1)], [])
+    w.set_frame_faults([FrameFaultSpec("delay", "rx", delay_s=0.05)], [])
     frames(b, 3)
     assert drain(w) == []            # not due yet
     assert drain(w, timeout=0.5) == [0, 1, 2]
@@ -61,8 +61,8 @@ def test_delay_holds_frames_back(pair):
 
 def test_sent_frames_lost_and_window_respected(pair):
     w, b = pair
-    w.set_frame_faults([], [_Active(FaultSpec("bus", "loss", probability=1.0, start_s=1.0,
-                                              end_s=2.0), 1e-3)])
+    w.set_frame_faults([], [FrameFaultSpec("loss", "tx", probability=1.0, start_s=1.0,
+                                                   end_s=2.0)])
     w.fault_time_s = 0.5
     w.send(can.Message(arbitration_id=0x100, data=b"\x00", is_extended_id=False))
     w.fault_time_s = 1.5

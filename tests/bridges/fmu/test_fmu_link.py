@@ -13,6 +13,7 @@ import pytest
 from wmr_hil.bridges.fmu import FmuLink, FmuMappingError, load_mapping
 from wmr_hil.exceptions import (
     ConfigError,
+    LinkConfigError,
     LinkInitializationError,
     LinkOperationError,
     PlantError,
@@ -159,8 +160,14 @@ def test_communication_step_splits_exchange_into_do_steps():
             link.exchange(0.0, 0.0, 0.0012)
 
 
+def test_an_unknown_option_is_refused_by_name():
+    with pytest.raises(LinkConfigError, match=r"plant 'fmu': unknown option\(s\) ignored_option; "
+                                              r"link 'fmu' .*takes: .*plant_config"):
+        make_link("fmu", robot=ROBOT, initial=INITIAL, plant_config=None, ignored_option=1)
+
+
 def test_start_twice_resets_and_registry_builds_the_link():
-    link = make_link("fmu", robot=ROBOT, initial=INITIAL, plant_config=None, ignored_option=1)
+    link = make_link("fmu", robot=ROBOT, initial=INITIAL, plant_config=None, dt_s=1e-3)
     assert isinstance(link, FmuLink) and link.name == "fmu" and link.time_mode == "lockstep"
     m0 = link.start()
     for _ in range(100):
