@@ -6,11 +6,12 @@ expected (:func:`_problems`). Loading, defaults and cross-checks: :mod:`wmr_hil.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import Annotated, Any, Literal, Union
 
 from pydantic import (AfterValidator, BaseModel, ConfigDict, Discriminator, Field, Tag,
-                      ValidationError, model_validator)
+                      ValidationError, create_model, model_validator)
 
 from wmr_hil.control.controllers import ControllerSpec
 from wmr_hil.control.params import InitialState, RobotParams
@@ -43,21 +44,32 @@ NonZero = Annotated[float, AfterValidator(_nonzero)]
 MAX_DURATION_S = 1e6
 
 
-class RobotModel(BaseModel):
+def _schema_of(dc: type, base: type[BaseModel], limits: dict[str, Any]) -> Any:
+    """The strict model of the dataclass ``dc``: its fields, in order, with its defaults
+    (declared once, there), each of the type ``limits`` gives it (default: a float)."""
+    unknown = set(limits) - {f.name for f in dataclasses.fields(dc)}
+    if unknown:
+        raise TypeError(f"{base.__name__}: limits for fields that {dc.__name__} does not have: "
+                        f"{sorted(unknown)}")
+    return create_model(base.__name__.lstrip("_"), __base__=base, __module__=__name__,
+                        **{f.name: (limits.get(f.name, float), f.default)
+                           for f in dataclasses.fields(dc)})
+
+
+class _RobotModel(BaseModel):
+    """robot.toml's ``[robot]``: the fields of :class:`~wmr_hil.control.params.RobotParams`."""
+
     model_config = _STRICT
-    mass_kg: Pos = 15.0
-    inertia_kgm2: Pos = 2.5
-    wheel_radius_m: Pos = 0.1
-    half_track_m: Pos = 0.5
-    tau_max_nm: Pos = 20.0
-    #: friction and motor lag (not in the paper: 0 = Table 1; see configs/robot_realistic.toml)
-    wheel_viscous_friction_nms: NonNeg = 0.0
-    wheel_coulomb_friction_nm: NonNeg = 0.0
-    coulomb_smoothing_radps: Pos = 0.05
-    motor_time_constant_s: NonNeg = 0.0
 
     def params(self) -> RobotParams:
         return RobotParams(**self.model_dump())
+
+
+#: friction and motor lag are not in the paper (0 = Table 1; see configs/robot_realistic.toml)
+RobotModel = _schema_of(RobotParams, _RobotModel, {
+    "mass_kg": Pos, "inertia_kgm2": Pos, "wheel_radius_m": Pos, "half_track_m": Pos,
+    "tau_max_nm": Pos, "wheel_viscous_friction_nms": NonNeg, "wheel_coulomb_friction_nm": NonNeg,
+    "coulomb_smoothing_radps": Pos, "motor_time_constant_s": NonNeg})
 
 
 class ControllerModel(BaseModel):
@@ -160,16 +172,16 @@ TrajectoryModel = Annotated[
                   custom_error_message=f"must be one of {', '.join(TRAJECTORY_KINDS)}")]
 
 
-class InitialModel(BaseModel):
+class _InitialModel(BaseModel):
+    """A scenario's ``[initial]``: the fields of :class:`~wmr_hil.control.params.InitialState`."""
+
     model_config = _STRICT
-    x_m: float = 0.0
-    y_m: float = 0.0
-    theta_rad: float = 0.0
-    v_mps: float = 0.0
-    omega_radps: float = 0.0
 
     def state(self) -> InitialState:
         return InitialState(**self.model_dump())
+
+
+InitialModel = _schema_of(InitialState, _InitialModel, {})
 
 
 class EvaluationModel(BaseModel):
