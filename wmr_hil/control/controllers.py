@@ -140,12 +140,9 @@ class Controller:
         v_ref = v_cmd + dv
         w_ref = w_cmd + dw
         tl, tr = self.inner.update(v_ref, w_ref, v_cmd_d, w_cmd_d, v, w, dt)
-        self.v_cmd = v_cmd
-        self.w_cmd = w_cmd
-        self.v_ref = v_ref
-        self.w_ref = w_ref
-        self.dv_hat = dv
-        self.dw_hat = dw
-        self.tau_l = tl
-        self.tau_r = tr
+        # kept for recording (pairs: no tuple is built)
+        self.v_cmd, self.w_cmd = v_cmd, w_cmd
+        self.v_ref, self.w_ref = v_ref, w_ref
+        self.dv_hat, self.dw_hat = dv, dw
+        self.tau_l, self.tau_r = tl, tr
         return tl, tr

@@ -82,9 +82,7 @@ class FaultObserver:
             self.started = True
             dv = self.dv
             dw = self.dw
-        self.xe = xe
-        self.ye = ye
+        self.xe, self.ye = xe, ye
         self.te = te
-        self.rate_x = rate_x
-        self.rate_t = rate_t
+        self.rate_x, self.rate_t = rate_x, rate_t
         return dv, dw
