@@ -41,24 +41,9 @@ from __future__ import annotations
 from .busload import frame_bits_worst_case
 from .cli import main, register_cli
 from .faultbus import FaultInjectingBus, describe_error_frame, open_bus
-from .frames import (
-    CMD_START,
-    CMD_STOP,
-    CYCLE_RX,
-    CYCLE_TX,
-    DBC_NODE_IDS,
-    DEFAULT_DBC,
-    FAULT_BAD_FRAME,
-    FAULT_ERROR_FRAME,
-    FAULT_PLANT,
-    FAULT_SYNC_GAP,
-    MODE_CODE,
-    NMT_OPERATIONAL,
-    NMT_PRE_OPERATIONAL,
-    NMT_STOPPED,
-    NODE_OF,
-    PLANT_FAULT_FRAMES,
-)
+from .frames import (CMD_START, CMD_STOP, CYCLE_RX, CYCLE_TX, DBC_NODE_IDS, DEFAULT_DBC, FAULT_BAD_FRAME,
+                     FAULT_ERROR_FRAME, FAULT_PLANT, FAULT_SYNC_GAP, MODE_CODE, NMT_OPERATIONAL,
+                     NMT_PRE_OPERATIONAL, NMT_STOPPED, NODE_OF, PLANT_FAULT_FRAMES)
 from .link import CanLink
 from .plants import channel_mask, channels_of, make_plant_factory
 from .registry import DRIVE_PROFILES, make_sim, profile_class

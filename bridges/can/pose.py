@@ -21,9 +21,13 @@ import math
 import struct
 from typing import Any
 
+import can
+
+from wmr_hil.control.kinematics import Kinematics
 from wmr_hil.sensing.sensors import Sensed
 
-from .frames import PLANT_FAULT_FRAMES
+from .frames import FAULT_PLANT, PLANT_FAULT_FRAMES
+from .plants import channels_of
 
 _NO_T = -math.inf  # no pose sample, no gyro sample
 
@@ -109,7 +113,7 @@ class EstimatorOdometry:
     wheel speeds at the cycle's end, averaged with the last ones (trapezoid) by the
     estimator itself. Time enters as ``dt_s``."""
 
-    __slots__ = ("est", "r", "R", "t", "ql", "qr", "from_position", "_k")
+    __slots__ = ("est", "r", "R", "t", "ql", "qr", "from_position", "_body")
 
     def __init__(self, robot: Any, dt_s: float, x_m: float, y_m: float, theta_rad: float,
                  wl_radps: float, wr_radps: float, ql_rad: float | None = None,
@@ -131,13 +135,13 @@ class EstimatorOdometry:
         est.enc_avg = self.from_position
         self.ql, self.qr = ql_rad, qr_rad
         self.t = 0.0
-        self._k = (0.5 * self.r, self.r / (2.0 * self.R))
+        self._body = Kinematics.of(robot).body  # the wheel convention's one home
         self._step(wl_radps, wr_radps)
 
     def _step(self, wl: float, wr: float) -> tuple[float, float, float]:
-        kv, kw = self._k
         t = self.t
-        reading = Sensed(t, 0.0, 0.0, 0.0, kv * (wl + wr), kw * (wl - wr), wl, wr, _NO_T, 0.0, _NO_T)
+        v, w = self._body(wl, wr)
+        reading = Sensed(t, 0.0, 0.0, 0.0, v, w, wl, wr, _NO_T, 0.0, _NO_T)
         return self.est.step(reading, t, 0.0)
 
     def update(self, wl_radps: float, wr_radps: float, dt_s: float,
@@ -183,3 +187,74 @@ class Odometry:
         self.y += chord * math.sin(mid)
         self.th += dth
         return self.x, self.y, self.th
+
+
+class LocalisationClient:
+    """The controller side of a localisation node (``pose.source = "can"``), mixed into the
+    real-drive profiles (:class:`~.realdrive.RealDriveProfile`: ``link``, ``config``,
+    ``use_pose``, ``_pose_xy_id``, ``_pose_th_id``, ``_loc_hb_id``, ``_pf_ids``, ``_pxy``,
+    ``_pth``, ``loc_state``, ``_cyclic``, ``_attach_until``, ``_wait``): its heartbeat at
+    bring-up, its pose frames, the plant-fault frames sent to it."""
+
+    def _wait_localisation(self, deadline: float) -> None:
+        """Pose from the bus: the localisation node's heartbeat tells the plant channels."""
+        if not self.use_pose:
+            self.plant_channels = frozenset()
+            return
+        self._attach_until(lambda: self.loc_state is not None, deadline,
+                           lambda: f"{self.name}: no heartbeat from the localisation node "
+                                   f"{self.config.pose.localisation_node_id} (frame id 0x{self._loc_hb_id:X}, "
+                                   f"pose.source = \"can\") within {self.link.settings.start_timeout_s} s")
+        self.plant_channels = channels_of(self.loc_state["plant_channels"])
+
+    def _initial_pose(self, timeout_s: float) -> tuple[float, float, float]:
+        if self.use_pose:
+            self._wait(lambda: self._pxy is not None and self._pth is not None, timeout_s,
+                       lambda: f"{self.name}: no pose from the localisation node "
+                               f"{self.config.pose.localisation_node_id} at the start")
+            return self._pxy[0], self._pxy[1], self._pth[0]
+        i = self.link.initial
+        return i.x_m, i.y_m, i.theta_rad
+
+    # -- frames of the localisation node ---------------------------------------------------
+    def _on_loc_frame(self, fid: int, data: bytes) -> bool:
+        """PoseXY/PoseTheta/heartbeat of the localisation node; True when it was one."""
+        if fid == self._pose_th_id:
+            self._pth = decode_pose_theta(data)
+        elif fid == self._pose_xy_id:
+            self._pxy = decode_pose_xy(data)
+        elif fid == self._loc_hb_id:
+            d = decode_localisation_heartbeat(data)
+            self.loc_state = d
+            if self._cyclic and d["fault_flags"] & FAULT_PLANT:
+                self.link.fail(f"{self.name}: the localisation node "
+                                f"{self.config.pose.localisation_node_id} reports a plant error; "
+                                f"stopping the run")
+        else:
+            return False
+        return True
+
+    def _off_table(self, f: can.Message, fid: int, data: bytes) -> bool:
+        """A frame not in the profile's own table: the localisation node's (True for
+        PoseTheta, which may complete the cycle), else the profile's :meth:`_unlisted`."""
+        if f.is_extended_id or f.is_remote_frame or not self._on_loc_frame(fid, data):
+            self._unlisted(f, fid, data)
+            return False
+        return fid == self._pose_th_id
+
+    def _unlisted(self, f: can.Message, fid: int, data: bytes) -> None:
+        """A frame neither the profile's nor the localisation node's: counted."""
+        self.link.count("unknown_id")
+
+    # -- plant-side channels (a simulated localisation node only) --------------------------
+    def _send_plant_faults(self) -> None:
+        for frame, chans in PLANT_FAULT_FRAMES.items():
+            if self._pf_dirty.intersection(chans):
+                self.link.send(can.Message(arbitration_id=self._pf_ids[frame], is_extended_id=False,
+                                            data=encode_plant_fault(frame, self._pf_values), is_rx=False))
+        self._pf_dirty.clear()
+
+    def _pose_schedule(self) -> tuple[list, list]:
+        if not self.use_pose:
+            return [], []
+        return [("PoseXY", 8), ("PoseTheta", 5)], [("PlantFaultMass", 8), ("PlantFaultLoss", 8)]

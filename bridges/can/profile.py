@@ -116,6 +116,10 @@ class DriveProfile(ABC):
         self.config = config
         #: plant channels the (simulated) plant side honours; empty for real drives
         self.plant_channels: frozenset[str] = frozenset()
+        #: plant-side channel values queued by :meth:`set_plant_input`, and those changed
+        #: since the profile last sent them
+        self._pf_values: dict[str, float] = {}
+        self._pf_dirty: set[str] = set()
 
     def sim_command(self) -> list[str]:
         """``python -m wmr_hil.bridges.can <...>`` arguments (after the module) that serve
@@ -153,7 +157,12 @@ class DriveProfile(ABC):
 
     # -- plant-side channels (simulated plants only) ---------------------------------------
     def set_plant_input(self, channel: str, value: float) -> None:
-        """Queue a plant-side channel for the next cycle (only offered channels arrive)."""
+        """Queue a plant-side channel for the next cycle (only offered channels arrive):
+        ``_pf_dirty`` names it when its value changed, for ``send_cycle`` to send."""
+        v = float(value)
+        if self._pf_values.get(channel) != v:
+            self._pf_values[channel] = v
+            self._pf_dirty.add(channel)
 
     # -- stop ------------------------------------------------------------------------------
     @abstractmethod

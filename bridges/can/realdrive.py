@@ -12,38 +12,48 @@ unwrapped), and calls :meth:`_try_complete` on the frame that may complete the c
 from __future__ import annotations
 
 import contextlib
+import importlib
 import threading
 import time
 from typing import Any, Callable, Iterator
 
 import can
 
+from wmr_hil.control.signals import Measurement
 from wmr_hil.exceptions import LinkInitializationError
 
 from .drives_config import WHEELS
-from .frames import FAULT_PLANT, PLANT_FAULT_FRAMES
-from .plants import channels_of
-from .pose import (
-    EstimatorOdometry,
-    decode_localisation_heartbeat,
-    decode_pose_theta,
-    decode_pose_xy,
-    encode_plant_fault,
-    localisation_ids,
-)
+from .pose import EstimatorOdometry, LocalisationClient, localisation_ids
 from .profile import DriveProfile
 from .senders import FeedbackBudget
 
 
-class RealDriveProfile(DriveProfile):
+class RealDriveProfile(LocalisationClient, DriveProfile):
     """Base of the profiles that talk to one drive (node) per wheel. A subclass's config has
     ``wheels``, ``pose``, ``sim`` (:mod:`.drives_config`), ``heartbeat_period_ms`` and
-    ``heartbeat_timeout_s``; its own section is named as the profile."""
+    ``heartbeat_timeout_s``; its own section and its packaged link config are named as the
+    profile (``[NAME]``, ``configs/can/NAME.toml``)."""
 
     SECTIONS = ("wheels", "pose", "sim")
     supervise_every_tick = True
+    #: the simulated side, ``"module:Class"`` (imported when asked for), made as
+    #: ``Class(plant_factory, config, interface=, channel=, bitrate=, mode=, bus=, dt_s=)``
+    SIM = ""
+
+    def __init_subclass__(cls, **kw: Any) -> None:
+        super().__init_subclass__(**kw)
+        cls.SECTIONS = (cls.name, *RealDriveProfile.SECTIONS)
+        cls.DEFAULT_LINK_CONFIG = f"{cls.name}.toml"
 
     # -- class side ------------------------------------------------------------------------
+    @classmethod
+    def make_sim(cls, settings: Any, plant_factory: Callable[[], Any], *,
+                 bus: can.BusABC | None = None, dt_s: float = 1e-3) -> Any:
+        module, _, name = cls.SIM.partition(":")
+        s = settings
+        return getattr(importlib.import_module(module), name)(plant_factory, s.profile_config, interface=s.interface,
+                               channel=s.channel, bitrate=s.bitrate, mode=s.mode, bus=bus, dt_s=dt_s)
+
     @classmethod
     def describe_config(cls, settings: Any) -> list[str]:
         """The wheels and the pose source."""
@@ -97,8 +107,6 @@ class RealDriveProfile(DriveProfile):
         self._prev_tx_ns = 0
         self._cyclic = False
         self.loc_state: dict[str, int] | None = None
-        self._pf_values: dict[str, float] = {}
-        self._pf_dirty: set[str] = set()
         self._hb_last = [0, 0]
         self._hb_active = [0.0, 0.0]
         self._hb_cap_s = heartbeat_period_s
@@ -133,6 +141,39 @@ class RealDriveProfile(DriveProfile):
         w = self.wheels[k]
         return f"{self.name} drive {w.name} (node {w.node_id})"
 
+    # -- bring-up ---------------------------------------------------------------------------
+    def attach(self) -> None:
+        """Find the drives (:meth:`_find_drives`, a receive thread running) and, with
+        ``pose.source = "can"``, the localisation node's heartbeat."""
+        deadline = time.monotonic() + self.link.settings.start_timeout_s
+        with self.pumping():
+            self._find_drives(deadline)
+            self._wait_localisation(deadline)
+        self.link.clear_failure()
+
+    def start(self) -> Measurement:
+        """The profile's bring-up (:meth:`_bring_up`, a receive thread running), the first
+        pose; then the cyclic phase."""
+        self._cyclic = False
+        self._hb_deadline = float("inf")
+        self._new_start()
+        self._pxy = self._pth = None
+        with self.pumping():
+            wl, wr = self._bring_up()
+            x, y, th = self._initial_pose(self.config.state_timeout_s)
+        return self._begin_cyclic(x, y, th, wl, wr)
+
+    def _find_drives(self, deadline: float) -> None:
+        """Attach: every drive answers (by ``deadline``, monotonic)."""
+        raise NotImplementedError
+
+    def _new_start(self) -> None:
+        """Start: the subclass's state of a new bring-up."""
+
+    def _bring_up(self) -> tuple[float, float]:
+        """Start: bring the drives to where they take torque; the first wheel speeds."""
+        raise NotImplementedError
+
     # -- bring-up helpers ------------------------------------------------------------------
     @contextlib.contextmanager
     def pumping(self) -> Iterator[None]:
@@ -161,29 +202,14 @@ class RealDriveProfile(DriveProfile):
                 raise LinkInitializationError(f"{what()} within {timeout_s} s")
             time.sleep(0.001)
 
-    def _wait_localisation(self, deadline: float) -> None:
-        """Pose from the bus: the localisation node's heartbeat tells the plant channels."""
-        if not self.use_pose:
-            self.plant_channels = frozenset()
-            return
-        while self.loc_state is None:
+    def _attach_until(self, done: Callable[[], bool], deadline: float, what: Callable[[], str]) -> None:
+        """Set-up (a receive thread running): poll ``done`` until ``deadline`` (monotonic),
+        watching a node process the link started; then the error ``what()``."""
+        while not done():
             self.link.check_process()
             if time.monotonic() > deadline:
-                raise LinkInitializationError(
-                    f"{self.name}: no heartbeat from the localisation node "
-                    f"{self.config.pose.localisation_node_id} (frame id 0x{self._loc_hb_id:X}, "
-                    f"pose.source = \"can\") within {self.link.settings.start_timeout_s} s")
+                raise LinkInitializationError(what())
             time.sleep(0.002)
-        self.plant_channels = channels_of(self.loc_state["plant_channels"])
-
-    def _initial_pose(self, timeout_s: float) -> tuple[float, float, float]:
-        if self.use_pose:
-            self._wait(lambda: self._pxy is not None and self._pth is not None, timeout_s,
-                       lambda: f"{self.name}: no pose from the localisation node "
-                               f"{self.config.pose.localisation_node_id} at the start")
-            return self._pxy[0], self._pxy[1], self._pth[0]
-        i = self.link.initial
-        return i.x_m, i.y_m, i.theta_rad
 
     def _begin_cyclic(self, x: float, y: float, th: float, wl: float, wr: float) -> Any:
         lk = self.link
@@ -210,24 +236,6 @@ class RealDriveProfile(DriveProfile):
         self._hb_deadline = now + self._hb_timeout_ns
         self._cyclic = True
         return self.link.complete(x, y, th, wl, wr, 0.0, 0.0, True)
-
-    # -- frames of the localisation node ---------------------------------------------------
-    def _on_loc_frame(self, fid: int, data: bytes) -> bool:
-        """PoseXY/PoseTheta/heartbeat of the localisation node; True when it was one."""
-        if fid == self._pose_th_id:
-            self._pth = decode_pose_theta(data)
-        elif fid == self._pose_xy_id:
-            self._pxy = decode_pose_xy(data)
-        elif fid == self._loc_hb_id:
-            d = decode_localisation_heartbeat(data)
-            self.loc_state = d
-            if self._cyclic and d["fault_flags"] & FAULT_PLANT:
-                self.link.fail(f"{self.name}: the localisation node "
-                                f"{self.config.pose.localisation_node_id} reports a plant error; "
-                                f"stopping the run")
-        else:
-            return False
-        return True
 
     def _try_complete(self, f: can.Message) -> bool:
         """The cycle is complete when both wheels (and, from the bus, the pose of this cycle)
@@ -325,22 +333,3 @@ class RealDriveProfile(DriveProfile):
         return (f"can: no feedback for cycle {self._cycle} from the {self.name} drives (nodes {ids}) "
                 f"within link.response_timeout_s = {timeout_s} s (at t = {t_s:.6f} s; had "
                 f"{', '.join(got) or 'no frame'})")
-
-    # -- plant-side channels (a simulated localisation node only) --------------------------
-    def set_plant_input(self, channel: str, value: float) -> None:
-        v = float(value)
-        if self._pf_values.get(channel) != v:
-            self._pf_values[channel] = v
-            self._pf_dirty.add(channel)
-
-    def _send_plant_faults(self) -> None:
-        for frame, chans in PLANT_FAULT_FRAMES.items():
-            if self._pf_dirty.intersection(chans):
-                self.link.send(can.Message(arbitration_id=self._pf_ids[frame], is_extended_id=False,
-                                            data=encode_plant_fault(frame, self._pf_values), is_rx=False))
-        self._pf_dirty.clear()
-
-    def _pose_schedule(self) -> tuple[list, list]:
-        if not self.use_pose:
-            return [], []
-        return [("PoseXY", 8), ("PoseTheta", 5)], [("PlantFaultMass", 8), ("PlantFaultLoss", 8)]

@@ -21,20 +21,19 @@ Stop: target torque 0, shutdown (0x06), NMT pre-operational.
 from __future__ import annotations
 
 import logging
-import math
 import struct
 import time
-from typing import Any, Callable
+from typing import Any
 
 import can
 import canopen
 
 from wmr_hil.exceptions import LinkInitializationError
-from wmr_hil.control.signals import Measurement
 
 from ..realdrive import RealDriveProfile
 from ..senders import TWIN_WINDOW, FeedbackBudget
 from . import objects as co
+from .bringup import Cia402BringUp
 from .config import Cia402Config, load_cia402_config
 
 log = logging.getLogger(__name__)
@@ -74,21 +73,11 @@ class _LinkBus:
         self._link.send(msg)
 
 
-class Cia402Profile(RealDriveProfile):
+class Cia402Profile(Cia402BringUp, RealDriveProfile):
     name = "cia402"
-    SECTIONS = ("cia402", *RealDriveProfile.SECTIONS)
     BRIDGE_HELP = "serve two simulated CiA 402 drives (CST) and a localisation node on a CAN bus"
-    DEFAULT_LINK_CONFIG = "cia402.toml"
+    SIM = "wmr_hil.bridges.can.cia402.sim:SimCia402Drives"
     load_config = staticmethod(load_cia402_config)
-
-    @classmethod
-    def make_sim(cls, settings: Any, plant_factory: Callable[[], Any], *,
-                 bus: can.BusABC | None = None, dt_s: float = 1e-3) -> Any:
-        """The simulated drives (they take the step from 0x60C2)."""
-        from .sim import SimCia402Drives
-        s = settings
-        return SimCia402Drives(plant_factory, s.profile_config, interface=s.interface,
-                               channel=s.channel, bitrate=s.bitrate, mode=s.mode, bus=bus)
 
     def __init__(self, link: Any, config: Cia402Config | None):
         super().__init__(link, config)
@@ -136,182 +125,73 @@ class Cia402Profile(RealDriveProfile):
         self._boot = [False, False]
 
     # -- set-up ----------------------------------------------------------------------------
-    def _sdo_read(self, k: int, index: int, sub: int | None = None) -> int:
-        node = self.nodes[k]
-        try:
-            v = node.sdo[index].raw if sub is None else node.sdo[index][sub].raw
-        except (canopen.SdoCommunicationError, canopen.SdoAbortedError) as exc:
-            raise LinkInitializationError(
-                f"{self._who(k)}: SDO read of 0x{index:04X}{'' if sub is None else f'.{sub}'} failed: {exc}") from exc
-        return v
-
-    def _sdo_write(self, k: int, index: int, value: int, sub: int | None = None) -> None:
-        node = self.nodes[k]
-        try:
-            if sub is None:
-                node.sdo[index].raw = value
-            else:
-                node.sdo[index][sub].raw = value
-        except (canopen.SdoCommunicationError, canopen.SdoAbortedError) as exc:
-            raise LinkInitializationError(
-                f"{self._who(k)}: SDO write of 0x{index:04X}{'' if sub is None else f'.{sub}'} = "
-                f"{value} failed: {exc}") from exc
-
-    def attach(self) -> None:
-        """Find both drives (0x1000 by SDO: a CiA 402 device), read 0x6076 / 0x6072 / 0x6502;
-        with ``pose.source = "can"``, the localisation node's heartbeat."""
+    def _find_drives(self, deadline: float) -> None:
+        """Both drives (0x1000 by SDO: a CiA 402 device); 0x6076 / 0x6072 / 0x6502 read."""
         lk = self.link
         s = lk.settings
-        deadline = time.monotonic() + s.start_timeout_s
-        with self.pumping():
-            for k in range(2):
-                while True:
-                    lk.check_process()
-                    try:
-                        dev = self.nodes[k].sdo[co.DEVICE_TYPE].raw
-                        break
-                    except (canopen.SdoCommunicationError, canopen.SdoAbortedError) as exc:
-                        if time.monotonic() > deadline:
-                            raise LinkInitializationError(
-                                f"{self._who(k)}: no answer to an SDO read of 0x1000 on "
-                                f"{s.interface} '{s.channel}' within {s.start_timeout_s} s ({exc})") from exc
-                if dev & 0xFFFF != co.PROFILE_402:
-                    raise LinkInitializationError(
-                        f"{self._who(k)}: 0x1000 device type 0x{dev:08X} is not a CiA 402 drive "
-                        f"(low word 0x{co.PROFILE_402:04X} expected)")
-                modes = self._sdo_read(k, co.SUPPORTED_MODES)
-                if not modes & co.SUPPORTED_CST_BIT:
-                    raise LinkInitializationError(
-                        f"{self._who(k)}: 0x6502 supported drive modes 0x{modes:08X} lack cyclic "
-                        f"synchronous torque (bit 9)")
-                self.rated_mnm[k] = self._sdo_read(k, co.RATED_TORQUE)
-                self.max_permille[k] = self._sdo_read(k, co.MAX_TORQUE)
-                if self.rated_mnm[k] <= 0:
-                    raise LinkInitializationError(f"{self._who(k)}: 0x6076 motor rated torque is "
-                                                  f"{self.rated_mnm[k]} mN m (must be > 0)")
-            self._wait_localisation(deadline)
-        lk.clear_failure()
+        for k in range(2):
+            while True:
+                lk.check_process()
+                try:
+                    dev = self.nodes[k].sdo[co.DEVICE_TYPE].raw
+                    break
+                except (canopen.SdoCommunicationError, canopen.SdoAbortedError) as exc:
+                    if time.monotonic() > deadline:
+                        raise LinkInitializationError(
+                            f"{self._who(k)}: no answer to an SDO read of 0x1000 on "
+                            f"{s.interface} '{s.channel}' within {s.start_timeout_s} s ({exc})") from exc
+            if dev & 0xFFFF != co.PROFILE_402:
+                raise LinkInitializationError(
+                    f"{self._who(k)}: 0x1000 device type 0x{dev:08X} is not a CiA 402 drive "
+                    f"(low word 0x{co.PROFILE_402:04X} expected)")
+            modes = self._sdo_read(k, co.SUPPORTED_MODES)
+            if not modes & co.SUPPORTED_CST_BIT:
+                raise LinkInitializationError(
+                    f"{self._who(k)}: 0x6502 supported drive modes 0x{modes:08X} lack cyclic "
+                    f"synchronous torque (bit 9)")
+            self.rated_mnm[k] = self._sdo_read(k, co.RATED_TORQUE)
+            self.max_permille[k] = self._sdo_read(k, co.MAX_TORQUE)
+            if self.rated_mnm[k] <= 0:
+                raise LinkInitializationError(f"{self._who(k)}: 0x6076 motor rated torque is "
+                                              f"{self.rated_mnm[k]} mN m (must be > 0)")
 
-
-    def start(self) -> Measurement:
-        cfg = self.config
-        self._cyclic = False
-        self._hb_deadline = float("inf")
+    def _new_start(self) -> None:
         self._hb_state = [None, None]
-        self._pxy = self._pth = None
         self._sync_n = 0
-        with self.pumping():
-            if cfg.reset_on_start:
-                self._boot = [False, False]
-                for k, w in enumerate(self.wheels):
-                    self.net.send_message(0x000, bytes([co.NMT_RESET_NODE, w.node_id]))
-                self._wait(lambda: all(self._boot), cfg.state_timeout_s,
-                           lambda: f"cia402: no boot-up after NMT reset node from "
-                                   f"{', '.join(self._who(k) for k in range(2) if not self._boot[k])}")
-            else:
-                for w in self.wheels:
-                    self.net.send_message(0x000, bytes([co.NMT_PRE_OPERATIONAL, w.node_id]))
-            for k in range(2):
-                self._configure(k)
-            if cfg.sync_counter_overflow:
-                for k in range(2):
-                    self._sdo_write(k, co.SYNC_OVERFLOW, cfg.sync_counter_overflow)
-            t0 = time.monotonic()
-            self._wait(lambda: all(s is not None for s in self._hb_state), cfg.state_timeout_s,
-                       lambda: "cia402: no heartbeat after 0x1017 was written from "
-                               + ", ".join(self._who(k) for k in range(2) if self._hb_state[k] is None))
-            for w in self.wheels:
-                self.net.send_message(0x000, bytes([co.NMT_START, w.node_id]))
-            for k in range(2):
-                self._enable(k)
-            wl, wr = (self._sdo_read(k, co.VELOCITY_ACTUAL) * self._vel_k[k] for k in range(2))
-            if cfg.position:
-                self.position_raw = [_i32(self._sdo_read(k, co.POSITION_ACTUAL)) for k in range(2)]
-                self._pos_sum = [0, 0]
-                self._q = [0.0, 0.0]
-            x, y, th = self._initial_pose(cfg.state_timeout_s)
-            log.info("cia402: both drives in OPERATION ENABLED after %.3f s", time.monotonic() - t0)
-        self._sync_n = 0
-        return self._begin_cyclic(x, y, th, wl, wr)
 
-    def _configure(self, k: int) -> None:
-        """PDOs, mode, interpolation period, heartbeat: all by SDO, in pre-operational."""
-        cfg, w, dt = self.config, self.wheels[k], self.link.dt_s
-        n = w.node_id
-        rp = [co.mapping_entry(co.CONTROLWORD, 0, 16), co.mapping_entry(co.TARGET_TORQUE, 0, 16)]
-        tp1 = [co.mapping_entry(co.STATUSWORD, 0, 16), co.mapping_entry(co.VELOCITY_ACTUAL, 0, 32),
-               co.mapping_entry(co.TORQUE_ACTUAL, 0, 16)]
-        self._pdo(k, co.RPDO1_COMM, co.RPDO1_MAP, 0x200 + n, cfg.rpdo_transmission_type, rp)
-        self._pdo(k, co.TPDO1_COMM, co.TPDO1_MAP, 0x180 + n, 1, tp1)
-        if cfg.position:
-            self._pdo(k, co.TPDO2_COMM, co.TPDO2_MAP, 0x280 + n, 1, [co.mapping_entry(co.POSITION_ACTUAL, 0, 32)])
+    def _bring_up(self) -> tuple[float, float]:
+        cfg = self.config
+        if cfg.reset_on_start:
+            self._boot = [False, False]
+            for k, w in enumerate(self.wheels):
+                self.net.send_message(0x000, bytes([co.NMT_RESET_NODE, w.node_id]))
+            self._wait(lambda: all(self._boot), cfg.state_timeout_s,
+                       lambda: f"cia402: no boot-up after NMT reset node from "
+                               f"{', '.join(self._who(k) for k in range(2) if not self._boot[k])}")
         else:
-            self._sdo_write(k, co.TPDO2_COMM, 0x80000000 | (0x280 + n), 1)
-        self._sdo_write(k, co.TARGET_TORQUE, 0)
-        self._sdo_write(k, co.MODES_OF_OPERATION, co.MODE_CST)
-        end = time.monotonic() + cfg.state_timeout_s
-        while (shown := self._sdo_read(k, co.MODES_DISPLAY)) != co.MODE_CST:
-            if time.monotonic() > end:
-                raise LinkInitializationError(
-                    f"{self._who(k)}: 0x6061 shows mode {shown}, not {co.MODE_CST} (cyclic synchronous "
-                    f"torque), {cfg.state_timeout_s} s after 0x6060 = {co.MODE_CST} was written "
-                    f"(statusword 0x{self._sdo_read(k, co.STATUSWORD):04X})")
-            time.sleep(0.002)
-        value, index = co.interpolation_period(dt)
-        self._sdo_write(k, co.INTERPOLATION_PERIOD, value, 1)
-        self._sdo_write(k, co.INTERPOLATION_PERIOD, index, 2)
-        self._sdo_write(k, co.COMM_CYCLE_PERIOD, int(round(dt * 1e6)))
-        self._sdo_write(k, co.PRODUCER_HEARTBEAT, cfg.heartbeat_period_ms)
-
-    def _pdo(self, k: int, comm: int, mapping: int, cob: int, ttype: int, entries: list[int]) -> None:
-        """CiA 301 PDO configuration: disable, clear, map, count, transmission type, enable."""
-        self._sdo_write(k, comm, 0x80000000 | cob, 1)
-        self._sdo_write(k, mapping, 0, 0)
-        for i, e in enumerate(entries, start=1):
-            self._sdo_write(k, mapping, e, i)
-        self._sdo_write(k, mapping, len(entries), 0)
-        self._sdo_write(k, comm, ttype, 2)
-        self._sdo_write(k, comm, cob, 1)
-
-    def _enable(self, k: int) -> None:
-        """The 402 state machine to Operation Enabled, each transition checked."""
-        sw = self._sdo_read(k, co.STATUSWORD)
-        st = co.state_of(sw) if self._valid(sw) else "?"
-        if st in (co.FAULT, co.FAULT_REACTION_ACTIVE):
-            if not self.config.fault_reset:
-                raise LinkInitializationError(
-                    f"{self._who(k)}: in {st} at bring-up (statusword 0x{sw:04X}, error register "
-                    f"0x{self._sdo_read(k, co.ERROR_REGISTER):02X}); set cia402.fault_reset = true "
-                    f"to send fault reset (0x80)")
-            self._sdo_write(k, co.CONTROLWORD, 0x0000)
-            self._step(k, co.CW_FAULT_RESET, co.SWITCH_ON_DISABLED, "fault reset (0x80)")
-        for cw, want, what in ((co.CW_SHUTDOWN, co.READY_TO_SWITCH_ON, "shutdown (0x06)"),
-                               (co.CW_SWITCH_ON, co.SWITCHED_ON, "switch on (0x07)"),
-                               (co.CW_ENABLE_OPERATION, co.OPERATION_ENABLED, "enable operation (0x0F)")):
-            self._step(k, cw, want, what)
-
-    @staticmethod
-    def _valid(sw: int) -> bool:
-        try:
-            co.state_of(sw)
-            return True
-        except ValueError:
-            return False
-
-    def _step(self, k: int, cw: int, want: str, what: str) -> None:
-        self._sdo_write(k, co.CONTROLWORD, cw)
-        end = time.monotonic() + self.config.state_timeout_s
-        while True:
-            sw = self._sdo_read(k, co.STATUSWORD)
-            st = co.state_of(sw) if self._valid(sw) else "no 402 state"
-            if st == want:
-                self.statusword[k] = sw
-                return
-            if time.monotonic() > end:
-                raise LinkInitializationError(
-                    f"{self._who(k)}: did not reach {want} within {self.config.state_timeout_s} s "
-                    f"after {what}: state reached {st}, statusword 0x{sw:04X}")
-            time.sleep(0.002)
+            for w in self.wheels:
+                self.net.send_message(0x000, bytes([co.NMT_PRE_OPERATIONAL, w.node_id]))
+        for k in range(2):
+            self._configure(k)
+        if cfg.sync_counter_overflow:
+            for k in range(2):
+                self._sdo_write(k, co.SYNC_OVERFLOW, cfg.sync_counter_overflow)
+        t0 = time.monotonic()
+        self._wait(lambda: all(s is not None for s in self._hb_state), cfg.state_timeout_s,
+                   lambda: "cia402: no heartbeat after 0x1017 was written from "
+                           + ", ".join(self._who(k) for k in range(2) if self._hb_state[k] is None))
+        for w in self.wheels:
+            self.net.send_message(0x000, bytes([co.NMT_START, w.node_id]))
+        for k in range(2):
+            self._enable(k)
+        wl, wr = (self._sdo_read(k, co.VELOCITY_ACTUAL) * self._vel_k[k] for k in range(2))
+        if cfg.position:
+            self.position_raw = [_i32(self._sdo_read(k, co.POSITION_ACTUAL)) for k in range(2)]
+            self._pos_sum = [0, 0]
+            self._q = [0.0, 0.0]
+        log.info("cia402: both drives in OPERATION ENABLED after %.3f s", time.monotonic() - t0)
+        self._sync_n = 0
+        return wl, wr
 
     # -- the cycle (hot path) --------------------------------------------------------------
     def send_cycle(self, tau_left_nm: float, tau_right_nm: float) -> None:
@@ -336,13 +216,7 @@ class Cia402Profile(RealDriveProfile):
         data = f.data
         try:
             if k is None:
-                if f.is_extended_id or f.is_remote_frame or not self._on_loc_frame(fid, data):
-                    if fid in self._sdo_ids and not f.is_remote_frame:
-                        self.net.notify(fid, data, f.timestamp)  # SDO (bring-up, drives check)
-                    else:
-                        self.link.count("unknown_id")
-                    return False
-                if fid != self._pose_th_id:
+                if not self._off_table(f, fid, data):
                     return False
             elif self._cyclic and k != _K_HB and k != _K_EMCY and not self._budget.admit(fid, data, f.timestamp):
                 return False  # a TPDO no SYNC of ours explains (two senders: counted, judged)
@@ -376,6 +250,12 @@ class Cia402Profile(RealDriveProfile):
             self.link.count("bad_payload")
             return False
         return self._try_complete(f)
+
+    def _unlisted(self, f: can.Message, fid: int, data: bytes) -> None:
+        if fid in self._sdo_ids and not f.is_remote_frame:
+            self.net.notify(fid, data, f.timestamp)  # SDO (bring-up, drives check)
+        else:
+            self.link.count("unknown_id")
 
     @staticmethod
     def reports_position(config: Any) -> bool:

@@ -229,7 +229,8 @@ class SimCia402Drives(OnBench):
 
     def __init__(self, plant_factory: Callable[[], Any], cfg: Cia402Config, *,
                  interface: str = "virtual", channel: str = "vcan0", bitrate: int | None = None,
-                 mode: str = "lockstep", bus: can.BusABC | None = None):
+                 mode: str = "lockstep", bus: can.BusABC | None = None, dt_s: float = 1e-3):
+        # dt_s: unused, a CiA 402 drive takes its step from 0x60C2
         self.put_on_bench(plant_factory, cfg, interface=interface, channel=channel,
                           bitrate=bitrate, mode=mode, bus=bus)
         self.net = canopen.Network(self.bench.bus)  # SDO responses go out through it; no notifier

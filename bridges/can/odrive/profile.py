@@ -19,12 +19,10 @@ from __future__ import annotations
 
 import logging
 import time
-from typing import Any, Callable
+from typing import Any
 
 import can
 
-from wmr_hil.exceptions import LinkInitializationError
-from wmr_hil.control.signals import Measurement
 
 from ..realdrive import RealDriveProfile
 from ..senders import RATE_MARGIN, TWIN_WINDOW, FeedbackBudget
@@ -38,19 +36,9 @@ _K_HB, _K_ENC, _K_ERR = range(3)
 
 class OdriveProfile(RealDriveProfile):
     name = "odrive"
-    SECTIONS = ("odrive", *RealDriveProfile.SECTIONS)
     BRIDGE_HELP = "serve two simulated ODrive axes (CAN Simple) and a localisation node on a CAN bus"
-    DEFAULT_LINK_CONFIG = "odrive.toml"
+    SIM = "wmr_hil.bridges.can.odrive.sim:SimOdriveAxes"
     load_config = staticmethod(load_odrive_config)
-
-    @classmethod
-    def make_sim(cls, settings: Any, plant_factory: Callable[[], Any], *,
-                 bus: can.BusABC | None = None, dt_s: float = 1e-3) -> Any:
-        """The simulated axes (lockstep: one plant step of ``dt_s`` per torque pair)."""
-        from .sim import SimOdriveAxes
-        s = settings
-        return SimOdriveAxes(plant_factory, s.profile_config, interface=s.interface,
-                             channel=s.channel, bitrate=s.bitrate, mode=s.mode, bus=bus, dt_s=dt_s)
 
     @classmethod
     def check_dbc(cls, path: Any) -> dict[str, Any] | None:
@@ -95,48 +83,34 @@ class OdriveProfile(RealDriveProfile):
                                     is_extended_id=False, is_rx=False, data=data,
                                     is_remote_frame=remote, dlc=8 if remote else len(data)))
 
-    def attach(self) -> None:
-        """Both axes' heartbeats (and the localisation node's, with ``pose.source = "can"``)."""
-        lk = self.link
-        s = lk.settings
-        deadline = time.monotonic() + s.start_timeout_s
-        with self.pumping():
-            while None in self.axis_state:
-                lk.check_process()
-                if time.monotonic() > deadline:
-                    missing = [self._who(k) for k in range(2) if self.axis_state[k] is None]
-                    raise LinkInitializationError(
-                        f"odrive: no heartbeat from {', '.join(missing)} on {s.interface} "
-                        f"'{s.channel}' within {s.start_timeout_s} s (firmware {self.fw} layout)")
-                time.sleep(0.002)
-            self._wait_localisation(deadline)
-        lk.clear_failure()
+    def _find_drives(self, deadline: float) -> None:
+        """Both axes' heartbeats."""
+        s = self.link.settings
+        self._attach_until(
+            lambda: None not in self.axis_state, deadline,
+            lambda: f"odrive: no heartbeat from "
+                    f"{', '.join(self._who(k) for k in range(2) if self.axis_state[k] is None)} on "
+                    f"{s.interface} '{s.channel}' within {s.start_timeout_s} s (firmware {self.fw} layout)")
 
-    def start(self) -> Measurement:
+    def _bring_up(self) -> tuple[float, float]:
         cfg = self.config
-        self._cyclic = False
-        self._hb_deadline = float("inf")
-        self._pxy = self._pth = None
-        with self.pumping():
-            for k in range(2):
-                self._send(k, op.CLEAR_ERRORS, op.clear_errors_payload(self.fw))
-                self._send(k, op.SET_CONTROLLER_MODE,
-                           op.encode_controller_mode(op.CONTROL_TORQUE, op.INPUT_PASSTHROUGH))
-                self._send(k, op.SET_LIMITS, op.encode_pair_f32(cfg.velocity_limit_turns_s, cfg.current_limit_a))
-                self._send(k, op.SET_INPUT_TORQUE, op.encode_torque(0.0))
-                self._send(k, op.SET_AXIS_STATE, op.encode_u32(op.AXIS_CLOSED_LOOP))
-            for k in range(2):
-                self._wait(lambda: self.axis_state[k] == op.AXIS_CLOSED_LOOP and not self.axis_error[k],
-                           cfg.state_timeout_s, lambda: self._state_text(k, "did not reach CLOSED_LOOP_CONTROL"))
-            self._got_enc = [False, False]
-            for k in range(2):
-                self._send(k, op.GET_ENCODER_ESTIMATES, b"", remote=True)
-            self._wait(lambda: all(self._got_enc), cfg.state_timeout_s,
-                       lambda: "odrive: no answer to the RTR of Get_Encoder_Estimates from "
-                               + ", ".join(self._who(k) for k in range(2) if not self._got_enc[k]))
-            wl, wr = self._wl, self._wr
-            x, y, th = self._initial_pose(cfg.state_timeout_s)
-        return self._begin_cyclic(x, y, th, wl, wr)
+        for k in range(2):
+            self._send(k, op.CLEAR_ERRORS, op.clear_errors_payload(self.fw))
+            self._send(k, op.SET_CONTROLLER_MODE,
+                       op.encode_controller_mode(op.CONTROL_TORQUE, op.INPUT_PASSTHROUGH))
+            self._send(k, op.SET_LIMITS, op.encode_pair_f32(cfg.velocity_limit_turns_s, cfg.current_limit_a))
+            self._send(k, op.SET_INPUT_TORQUE, op.encode_torque(0.0))
+            self._send(k, op.SET_AXIS_STATE, op.encode_u32(op.AXIS_CLOSED_LOOP))
+        for k in range(2):
+            self._wait(lambda: self.axis_state[k] == op.AXIS_CLOSED_LOOP and not self.axis_error[k],
+                       cfg.state_timeout_s, lambda: self._state_text(k, "did not reach CLOSED_LOOP_CONTROL"))
+        self._got_enc = [False, False]
+        for k in range(2):
+            self._send(k, op.GET_ENCODER_ESTIMATES, b"", remote=True)
+        self._wait(lambda: all(self._got_enc), cfg.state_timeout_s,
+                   lambda: "odrive: no answer to the RTR of Get_Encoder_Estimates from "
+                           + ", ".join(self._who(k) for k in range(2) if not self._got_enc[k]))
+        return self._wl, self._wr
 
     def _state_text(self, k: int, what: str) -> str:
         st = self.axis_state[k]
@@ -165,13 +139,7 @@ class OdriveProfile(RealDriveProfile):
         data = f.data
         try:
             if spec is None:
-                if f.is_extended_id or f.is_remote_frame or not self._on_loc_frame(fid, data):
-                    if fid in self._own and not f.is_extended_id:
-                        self.link.count("unexpected")  # our own commands (another host?)
-                    else:
-                        self.link.count("unknown_id")
-                    return False
-                if fid != self._pose_th_id:
+                if not self._off_table(f, fid, data):
                     return False
             else:
                 kind, k = spec
@@ -197,6 +165,12 @@ class OdriveProfile(RealDriveProfile):
             self.link.count("bad_payload")
             return False
         return self._try_complete(f)
+
+    def _unlisted(self, f: can.Message, fid: int, data: bytes) -> None:
+        if fid in self._own and not f.is_extended_id:
+            self.link.count("unexpected")  # our own commands (another host?)
+        else:
+            self.link.count("unknown_id")
 
     @staticmethod
     def reports_position(config: Any) -> bool:

@@ -17,19 +17,8 @@ from wmr_hil.seam.link import Link
 from wmr_hil.control.signals import Measurement
 
 from ..faultbus import open_bus
-from ..frames import (
-    CMD_START,
-    CMD_STOP,
-    DEFAULT_DBC,
-    FAULT_BAD_FRAME,
-    FAULT_ERROR_FRAME,
-    FAULT_PLANT,
-    FAULT_SYNC_GAP,
-    MODE_CODE,
-    NMT_OPERATIONAL,
-    NMT_PRE_OPERATIONAL,
-    NMT_STOPPED,
-)
+from ..frames import (CMD_START, CMD_STOP, DEFAULT_DBC, FAULT_BAD_FRAME, FAULT_ERROR_FRAME, FAULT_PLANT,
+                      FAULT_SYNC_GAP, MODE_CODE, NMT_OPERATIONAL, NMT_PRE_OPERATIONAL, NMT_STOPPED)
 from ..plants import channel_mask
 from ..serving import ServesOnThread
 from .protocol import Protocol

@@ -108,7 +108,6 @@ class WmrProfile(DriveProfile):
         self._twins: list[int] = []  # cycles of identical repeats (see TWIN_LIMIT)
         self._tx_wall = [0.0] * 256
         self._pf_values = {c: 0.0 for c in PLANT_CHANNELS}
-        self._pf_dirty: set[str] = set()
         self._config_seq = 0
         self._acked = False
         self._started = False
@@ -310,12 +309,6 @@ class WmrProfile(DriveProfile):
             elif self._started and d["nmt_state"] == NMT_STOPPED and not lk.stopping:
                 lk.fail(f"can: drive node {lk.settings.drive_node_id} stopped "
                          f"(heartbeat nmt_state {d['nmt_state']}); stopping the run")
-
-    def set_plant_input(self, channel: str, value: float) -> None:
-        v = float(value)
-        if self._pf_values.get(channel) != v:
-            self._pf_values[channel] = v
-            self._pf_dirty.add(channel)
 
     # -- send helpers, stop ----------------------------------------------------------------
     def _send_named(self, name: str, data: dict[str, Any], strict: bool = False) -> None:
