@@ -12,7 +12,7 @@ never from code.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import MISSING, dataclass, field, fields
 from typing import Any
 
 WHEELS = ("left", "right")
@@ -95,6 +95,16 @@ def _num(p: Problems, where: str, v: Any, kind: type = float) -> bool:
                   "expected a finite number", v)
 
 
+_TYPES = {"int": int, "float": float, "str": str, "bool": bool}
+
+
+def spec_of(cls: type, *, skip: tuple[str, ...] = ("wheels", "pose", "sim")) -> dict[str, tuple[type, Any]]:
+    """The :func:`take` spec of a config dataclass (its one schema): every field but ``skip``,
+    in declaration order, with its type and default."""
+    return {f.name: (_TYPES[f.type], f.default) for f in fields(cls)
+            if f.name not in skip and f.default is not MISSING}
+
+
 def take(table: Any, where: str, spec: dict[str, tuple[type, Any]], p: Problems) -> dict[str, Any]:
     """Typed values of ``table`` by ``spec`` (key -> (type, default)); unknown keys and bad
     types are problems. ``type`` is int, float, str, bool or dict."""
@@ -153,8 +163,7 @@ def load_common(sections: dict[str, Any], p: Problems, max_node_id: int = 127,
     if wheels["left"].node_id == wheels["right"].node_id:
         p.append(f"wheels.right.node_id: must differ from wheels.left.node_id, both are "
                  f"{wheels['left'].node_id}")
-    d = take(sections.get("pose"), "pose", {"source": (str, "can"), "localisation_node_id": (int, 3),
-                                            "odometry_input": (str, "auto")}, p)
+    d = take(sections.get("pose"), "pose", spec_of(PoseConfig, skip=()), p)
     p.need("pose.source", d["source"] in POSE_SOURCES, f"must be one of {', '.join(POSE_SOURCES)}",
            d["source"])
     p.need("pose.localisation_node_id", 1 <= d["localisation_node_id"] <= 127,

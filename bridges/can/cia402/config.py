@@ -10,7 +10,7 @@ from typing import Any
 
 from wmr_hil.resources import config_path
 
-from ..drives_config import PoseConfig, Problems, SimConfig, WheelConfig, load_common, take
+from ..drives_config import PoseConfig, Problems, SimConfig, WheelConfig, load_common, spec_of, take
 
 DEFAULT_EDS = config_path("can") / "drives" / "cia402_generic.eds"
 VELOCITY_UNITS = ("rpm", "inc/s")
@@ -54,14 +54,7 @@ class Cia402Config:
 def load_cia402_config(sections: dict[str, Any], base_dir: Path) -> tuple[Cia402Config, list[str]]:
     p = Problems()
     wheels, pose, sim = load_common(sections, p)
-    spec = {"eds": (str, str(DEFAULT_EDS)), "velocity_unit": (str, "inc/s"),
-            "velocity_scale": (float, 1.0), "encoder_counts_per_rev": (int, 131072),
-            "heartbeat_period_ms": (int, 50), "heartbeat_timeout_s": (float, 0.25),
-            "state_timeout_s": (float, 1.0), "sdo_timeout_s": (float, 0.5),
-            "fault_reset": (bool, False), "reset_on_start": (bool, True),
-            "rpdo_transmission_type": (int, 1), "position": (bool, False),
-            "sync_counter_overflow": (int, 0)}
-    d = take(sections.get("cia402"), "cia402", spec, p)
+    d = take(sections.get("cia402"), "cia402", spec_of(Cia402Config), p)
     eds = Path(d["eds"])
     if not eds.is_absolute():
         eds = (base_dir / eds).resolve()

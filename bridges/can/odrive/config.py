@@ -7,7 +7,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from ..drives_config import PoseConfig, Problems, SimConfig, WheelConfig, load_common, take
+from ..drives_config import PoseConfig, Problems, SimConfig, WheelConfig, load_common, spec_of, take
 from .proto import FIRMWARES, frame_id
 
 
@@ -37,13 +37,7 @@ class OdriveConfig:
 def load_odrive_config(sections: dict[str, Any], base_dir: Path) -> tuple[OdriveConfig, list[str]]:
     p = Problems()
     wheels, pose, sim = load_common(sections, p, max_node_id=63, default_nodes=(0, 1))
-    spec = {"firmware": (str, "0.5"), "velocity_limit_turns_s": (float, 100.0),
-            "current_limit_a": (float, 60.0), "torque_limit_nm": (float, 10.0),
-            "torque_constant_nm_per_a": (float, 0.04),
-            "heartbeat_period_ms": (int, 100), "heartbeat_timeout_s": (float, 0.5),
-            "encoder_rate_ms": (float, 1.0),
-            "state_timeout_s": (float, 2.0)}
-    d = take(sections.get("odrive"), "odrive", spec, p)
+    d = take(sections.get("odrive"), "odrive", spec_of(OdriveConfig), p)
     p.need("odrive.firmware", d["firmware"] in FIRMWARES, f"must be one of {', '.join(FIRMWARES)}",
            d["firmware"])
     for k in ("velocity_limit_turns_s", "current_limit_a", "torque_limit_nm", "torque_constant_nm_per_a",
