@@ -10,20 +10,28 @@ from wmr_hil.control.inner import AlgebraicFEstimator, InnerLoop, InputMatrix
 GAINS = dict(kp_v=150, ki_v=5.0, kd_v=0.001, kp_omega=50, ki_omega=5.0, kd_omega=0.001)
 
 
+#: a proportional-only loop: the asked accelerations are the errors (a = e)
+UNIT_P = dict(kp_v=1.0, ki_v=0.0, kd_v=0.0, kp_omega=1.0, ki_omega=0.0, kd_omega=0.0)
+
+
 def test_input_matrix_inverts_eq17():
     A = InputMatrix(15, 2.5, 0.1, 0.5, tau_max_nm=1e9)
-    tl, tr, av, aw = A.torques(0.7, -1.3)
+    loop = InnerLoop(A, UNIT_P, model_free=False)
+    tl, tr = loop.update(0.7, -1.3, 0.0, 0.0, 0.0, 0.0, 1e-3)
+    assert (loop.a_v, loop.a_w) == (0.7, -1.3)
     # eq. (17): a = A tau
     assert (tl + tr) / (0.1 * 15) == pytest.approx(0.7)
     assert 0.5 * (tl - tr) / (0.1 * 2.5) == pytest.approx(-1.3)
-    assert (av, aw) == pytest.approx((0.7, -1.3))
+    assert (loop.int_v, loop.int_w) == pytest.approx((0.7e-3, -1.3e-3))  # not saturated
 
 
 def test_saturation_clips_each_wheel():
     A = InputMatrix(15, 2.5, 0.1, 0.5, tau_max_nm=2.0)
-    tl, tr, av, aw = A.torques(100.0, 0.0)
+    loop = InnerLoop(A, UNIT_P, model_free=False)
+    tl, tr = loop.update(100.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1e-3)
     assert (tl, tr) == (2.0, 2.0)
-    assert av == pytest.approx(4 / 1.5)
+    assert (tl + tr) / (0.1 * 15) == pytest.approx(4 / 1.5)  # what the clipped torques give
+    assert loop.int_v == 0.0  # saturated in the direction the error pushes: frozen
 
 
 def test_anti_windup_keeps_integrator_bounded_under_saturation():

@@ -16,7 +16,9 @@ from __future__ import annotations
 
 
 class InputMatrix:
-    """The nominal A of eq. (17) and its inverse, with per-wheel saturation."""
+    """The nominal A of eq. (17): mass, inertia, wheel radius, half track and the per-wheel
+    torque limit (the inner loop applies A^-1 and the saturation, :meth:`InnerLoop.update`).
+    The oracle sets ``m`` and ``I`` to the true values as they change."""
 
     __slots__ = ("r", "R", "m", "I", "tau_max")
 
@@ -25,23 +27,6 @@ class InputMatrix:
         self.r, self.R = wheel_radius_m, half_track_m
         self.m, self.I = mass_kg, inertia_kgm2
         self.tau_max = tau_max_nm
-
-    def torques(self, a_v: float, a_w: float) -> tuple[float, float, float, float]:
-        """Clipped torques for accelerations (a_v, a_w), and the accelerations they give."""
-        r, R, m, I, tm = self.r, self.R, self.m, self.I, self.tau_max
-        sv = 0.5 * r * m * a_v
-        sw = 0.5 * r * I * a_w / R
-        tl = sv + sw
-        tr = sv - sw
-        if tl > tm:
-            tl = tm
-        elif tl < -tm:
-            tl = -tm
-        if tr > tm:
-            tr = tm
-        elif tr < -tm:
-            tr = -tm
-        return tl, tr, (tl + tr) / (r * m), R * (tl - tr) / (r * I)
 
 
 class AlgebraicFEstimator:
@@ -193,12 +178,11 @@ class InnerLoop:
 
     __slots__ = ("A", "kp_v", "ki_v", "kd_v", "kp_w", "ki_w", "kd_w", "model_free",
                  "est", "int_v", "int_w", "e_v_prev", "e_w_prev", "first",
-                 "F_v", "F_w", "a_v", "a_w", "_torques")
+                 "F_v", "F_w", "a_v", "a_w")
 
     def __init__(self, A: InputMatrix, gains: dict[str, float], model_free: bool,
                  estimator: AlgebraicFEstimator | None = None):
         self.A = A
-        self._torques = A.torques  # bound once (the tick's path)
         self.kp_v, self.ki_v, self.kd_v = gains["kp_v"], gains["ki_v"], gains["kd_v"]
         self.kp_w, self.ki_w, self.kd_w = gains["kp_omega"], gains["ki_omega"], gains["kd_omega"]
         self.model_free = model_free
@@ -234,7 +218,28 @@ class InnerLoop:
             self.F_w = F_w
             a_v += v_ref_d - F_v
             a_w += w_ref_d - F_w
-        tl, tr, av_ach, aw_ach = self._torques(a_v, a_w)
+        # tau = A^-1 a, clipped per wheel to +-tau_max; the accelerations the clipped
+        # torques give (A tau) drive the anti-windup and the F estimator
+        A = self.A
+        r = A.r
+        R = A.R
+        m = A.m
+        I = A.I
+        tm = A.tau_max
+        sv = 0.5 * r * m * a_v
+        sw = 0.5 * r * I * a_w / R
+        tl = sv + sw
+        tr = sv - sw
+        if tl > tm:
+            tl = tm
+        elif tl < -tm:
+            tl = -tm
+        if tr > tm:
+            tr = tm
+        elif tr < -tm:
+            tr = -tm
+        av_ach = (tl + tr) / (r * m)
+        aw_ach = R * (tl - tr) / (r * I)
         self.a_v = a_v
         self.a_w = a_w
         # anti-windup: integrate unless saturated in the direction the error pushes
