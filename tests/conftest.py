@@ -7,6 +7,23 @@ ROOT = Path(__file__).resolve().parent.parent
 CONFIGS = ROOT / "configs"
 SCENARIOS = CONFIGS / "scenarios"
 
+# Test modules that share helpers import each other by name (test_can_link, test_zenoh_link,
+# test_drives_link, ...; pytest's default "prepend" import mode keeps basenames unique): every
+# test folder is on sys.path, so that holds whichever folder or file is run, and in any order.
+for _folder in sorted({p.parent for p in (ROOT / "tests").rglob("test_*.py")}):
+    if str(_folder) not in sys.path:
+        sys.path.append(str(_folder))
+
+#: the time limit of a slow-tier test that sets none of its own (pyproject.toml's `timeout`,
+#: 120 s, is the default tier's); a test that needs more says so with @pytest.mark.timeout(N)
+SLOW_TIMEOUT_S = 600
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        if item.get_closest_marker("slow") is not None and item.get_closest_marker("timeout") is None:
+            item.add_marker(pytest.mark.timeout(SLOW_TIMEOUT_S))
+
 
 @pytest.fixture(scope="session")
 def case1():
