@@ -361,7 +361,13 @@ def unreadable(monkeypatch):
     monkeypatch.setattr(inputs, "open", guarded, raising=False)
 
 
-@pytest.mark.parametrize("cid,argv,frags", CASES, ids=[c[0] for c in CASES])
+#: the cases that load the plant FMU before they refuse (the `fmu` mark)
+NEEDS_FMU = {c[0] for c in CASES if c[0].startswith("fmu.")} | {"num--duration=nan"}
+
+
+@pytest.mark.parametrize("cid,argv,frags", [
+    pytest.param(*c, marks=pytest.mark.fmu) if c[0] in NEEDS_FMU else c for c in CASES],
+    ids=[c[0] for c in CASES])
 def test_bad_input_exits_2_naming_it(tree, unreadable, cid, argv, frags):
     args = [a.replace("{T}", str(tree)) for a in argv]
     code, out, err = run_cli(*args)
@@ -426,6 +432,7 @@ def test_a_really_unreadable_file_as_an_unprivileged_user(tmp_path, where):
     assert "Traceback" not in p.stderr
 
 
+@pytest.mark.fmu
 def test_a_binary_that_does_not_load_leaves_the_working_folder_alone(tree):
     """fmpy changes into the FMU's binary folder to load it and stays there when the load
     fails (a folder deleted right after): the process must keep its own working folder."""

@@ -44,7 +44,9 @@ def test_hostile_scenario_and_controller_names_stay_in_the_record_folder(tmp_pat
     tree = tmp_path / "configs"
     shutil.copytree(CONFIGS, tree, ignore=shutil.ignore_patterns("__pycache__", "*.py"))
     sc = tree / "scenarios" / "case1.toml"
-    sc.write_text(sc.read_text().replace('name = "case1"', 'name = "../../../escaped/case1"', 1))
+    # the names are the point, not the run: 6 s (the evaluation starts at 5 s) instead of 40 s
+    sc.write_text(sc.read_text().replace('name = "case1"', 'name = "../../../escaped/case1"', 1)
+                  .replace("duration_s = 40.0", "duration_s = 6.0", 1))
     ctl = tree / "controllers.toml"
     ctl.write_text(ctl.read_text().replace("[controllers.pid]", '[controllers."../pid"]', 1))
     rec = tmp_path / "rec"

@@ -11,6 +11,7 @@ from wmr_hil.seam.fmubuild import cached_fmu
 ZEPHYR = ROOT / "tests" / "fmu_zephyr"
 
 
+@pytest.mark.fmu
 @pytest.mark.parametrize("rel, kind", [
     ("scenarios/case2.toml", "scenario"),
     ("plants/wmr_plant_fmi2.toml", "plant mapping"),
@@ -28,6 +29,7 @@ def test_shipped_configs_are_recognised_and_valid(rel, kind):
     assert f": ok ({kind}" in out
 
 
+@pytest.mark.fmu
 def test_every_shipped_config_file_validates():
     files = [p for p in CONFIGS.rglob("*") if p.suffix in (".toml", ".json5", ".dbc")]
     code, out, err = run_cli("validate", *map(str, files))
@@ -54,6 +56,7 @@ def zephyr(tmp_path):
     return variant
 
 
+@pytest.mark.fmu
 def test_mapping_is_checked_against_the_fmu_without_running(zephyr):
     code, out, err = run_cli("validate", zephyr())
     assert code == 0, err
@@ -65,6 +68,7 @@ def test_mapping_is_checked_against_the_fmu_without_running(zephyr):
     assert "warning" not in err
 
 
+@pytest.mark.fmu
 @pytest.mark.parametrize("old, new, frag", [
     # a name that is not there, with the near ones offered
     ('variable = "pos.x"', 'variable = "pos.X"',
@@ -91,6 +95,7 @@ def test_mapping_errors_name_the_field_and_are_exit_2(zephyr, old, new, frag):
     assert code == 2 and frag in err and "Traceback" not in err, err
 
 
+@pytest.mark.fmu
 def test_a_scale_that_disagrees_with_the_fmus_unit_is_a_warning(zephyr):
     code, out, err = run_cli("validate", zephyr('variable = "pos.x", scale = 0.001', 'variable = "pos.x"'))
     assert code == 0
@@ -98,6 +103,7 @@ def test_a_scale_that_disagrees_with_the_fmus_unit_is_a_warning(zephyr):
             "(1 mm = 0.001 SI): ours = scale * fmu wants scale = 0.001") in err
 
 
+@pytest.mark.fmu
 def test_mapping_errors_are_exit_2_when_running_too(zephyr):
     code, _, err = run_cli("run", "case1", "--duration", "0.1", "--plant-config",
                            zephyr('variable = "pos.x"', 'variable = "pos.X"'))

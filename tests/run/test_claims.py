@@ -73,6 +73,7 @@ def test_lyapunov_does_not_grow_after_the_transient(case2_runs):
     assert L[:500].max() > 100 * L[np.searchsorted(t, 2.0)]
 
 
+@pytest.mark.fmu
 def test_paper_gains_are_available_as_a_named_alternative(tmp_path):
     code, out, err = run_cli("run", str(SCENARIOS / "case1.toml"), "--controller", "ftc_paper",
                              "--json", str(tmp_path / "p.json"))

@@ -21,6 +21,7 @@ def reference(case2):
 
 
 @pytest.mark.slow
+@pytest.mark.fmu
 @pytest.mark.parametrize("plant", [
     "fmu",
     pytest.param("can", marks=pytest.mark.can),
@@ -41,6 +42,7 @@ def test_case2_same_metrics_on_every_link(case2, reference, plant):
         assert res.observer[k] == pytest.approx(reference.observer[k], rel=rel, abs=abs_), k
 
 
+@pytest.mark.fmu
 @pytest.mark.can
 def test_bus_off_on_can_stops_the_run_safely(tmp_path):
     code, out, err = run_cli("run", str(SCENARIOS / "bus_off.toml"), "--plant", "can",
@@ -59,6 +61,7 @@ def test_can_only_faults_are_refused_on_zenoh_at_start():
         run_scenario(sc, "ftc", "zenoh", duration_s=1.0)
 
 
+@pytest.mark.slow
 def test_compare_over_the_catalogue(tmp_path):
     import json
     files = [SCENARIOS / f"{n}.toml" for n in (
@@ -83,6 +86,7 @@ def test_compare_over_the_catalogue(tmp_path):
     assert by["encoder_bias"]["controllers"]["ftc"]["detection_time_s"] >= 8.0
 
 
+@pytest.mark.fmu
 @pytest.mark.can
 def test_error_frame_through_the_fault_layer_stops_a_can_run(tmp_path):
     text = (SCENARIOS / "bus_off.toml").read_text().replace('kind = "bus_off"\nstart_s = 15.0',
@@ -101,6 +105,7 @@ def test_error_frame_through_the_fault_layer_stops_a_can_run(tmp_path):
 
 @pytest.mark.can
 @pytest.mark.slow
+@pytest.mark.fmu
 def test_bus_faults_act_on_can_frames_in_a_wall_clock_run(tmp_path):
     """In a wall-clock CAN run the fault layer's bus faults go to the python-can bus
     wrapper: frames are lost both ways and the link sees the gaps (functional checks;

@@ -165,6 +165,7 @@ def test_realtime_privileges_fall_back_with_a_warning(monkeypatch):
     assert clock.realtime == {"sched_fifo": False, "cpu": None}
 
 
+@pytest.mark.fmu
 def test_realtime_cli_reports_timing(tmp_path):
     """A short wall-clock run through the CLI: shape of the JSON only, no timing asserted."""
     import json

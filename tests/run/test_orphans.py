@@ -61,6 +61,7 @@ def start_zenoh_run(tmp: Path, realtime: bool = False) -> tuple[subprocess.Popen
 
 
 @pytest.mark.zenoh
+@pytest.mark.fmu
 @pytest.mark.parametrize("order", ["SIGKILL-controller", "SIGKILL-controller-wall", "SIGTERM-controller",
                                    "SIGINT-controller", "SIGKILL-controller-during-start-up",
                                    "SIGKILL-node", "SIGTERM-node"])

@@ -99,6 +99,7 @@ def check_stopped(p: subprocess.Popen, tmp: Path, csv: Path, sig: signal.Signals
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT], ids=["SIGTERM", "SIGINT"])
 @pytest.mark.parametrize("mode", ["lockstep", "wall"])
 @pytest.mark.parametrize("link", LINKS)
+@pytest.mark.fmu
 def test_signal_is_a_safe_stop_on_every_link(tmp_path, link, mode, sig):
     # 30 s either way: in lockstep a fast machine would otherwise finish case 2 before the signal
     args = ["run", "case2", "--plant", link, "--controller", "ftc", "--duration", "30"]
@@ -133,6 +134,7 @@ def test_signal_stops_compare_and_keeps_what_was_done(tmp_path, sig):
     assert not (rec / "case1_ftc_reference.csv").exists()
 
 
+@pytest.mark.fmu
 def test_signal_during_set_up_stops_at_once(tmp_path):
     """SIGTERM while the zenoh node is being started: no run, the node gone, exit 1."""
     p = subprocess.Popen([sys.executable, "-m", "wmr_hil.cli", "run", "case2", "--plant",

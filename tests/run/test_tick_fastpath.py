@@ -102,8 +102,9 @@ def _assert_same(fast, plain):
     assert res_f.observer == res_p.observer
 
 
-PLANTS = [("reference", None), ("fmu", {"plant_config": "wmr_plant_fmi2"}),
-          ("fmu", {"plant_config": "wmr_plant_fmi3"})]
+PLANTS = [("reference", None),
+          pytest.param("fmu", {"plant_config": "wmr_plant_fmi2"}, marks=pytest.mark.fmu),
+          pytest.param("fmu", {"plant_config": "wmr_plant_fmi3"}, marks=pytest.mark.fmu)]
 
 
 @pytest.mark.slow
@@ -196,6 +197,7 @@ def _exchange_trace(cfg, initial, channels, n=1500, dt=1e-3, prototyped=False):
     return rows
 
 
+@pytest.mark.fmu
 @pytest.mark.parametrize("version", ["2.0", "3.0"])
 @pytest.mark.parametrize("step", [None, 0.0005, 0.00025])
 def test_fast_exchange_equals_prototyped_exchange(version, step):
@@ -214,6 +216,7 @@ def test_fast_exchange_equals_prototyped_exchange(version, step):
     assert fast[-1][1] != fast[0][1]  # it moved
 
 
+@pytest.mark.fmu
 def test_fast_exchange_equals_prototyped_on_a_third_party_mapping(monkeypatch):
     """Scaled, reordered outputs (mm, deg, rpm), wheel speeds swapped: through _read."""
     from pathlib import Path

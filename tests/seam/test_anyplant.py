@@ -168,6 +168,7 @@ def test_every_shipped_scenario_on_both_third_party_plants(name, mappings, runs)
             assert code == 2 and "Traceback" not in err and WHY[name][0] in err
 
 
+@pytest.mark.slow
 @pytest.mark.fmu
 def test_interface_fault_study_shows_the_proposed_controllers_advantage_everywhere(runs):
     """case2_interface: torque faults at the interface; ftc (like ipid, whose F_hat absorbs
@@ -178,6 +179,7 @@ def test_interface_fault_study_shows_the_proposed_controllers_advantage_everywhe
         assert c["ftc"]["rmse_position_after_fault_m"] < 1.05 * c["ipid"]["rmse_position_after_fault_m"]
 
 
+@pytest.mark.fmu
 def test_zephyr_is_a_valid_fmi2_fmu_and_its_mapping_validates(mappings):
     from fmpy.validation import validate_fmu
     src, version, _, _ = PLANTS["zephyr"]

@@ -27,6 +27,7 @@ def own_fmus() -> dict[str, Path]:
     return {v: ensure_fmu(v) for v in VERSIONS}
 
 
+@pytest.mark.fmu
 @pytest.mark.parametrize("version", VERSIONS)
 def test_fmu_passes_fmpy_validation(own_fmus, version):
     assert validate_fmu(str(own_fmus[version])) == []
@@ -35,6 +36,7 @@ def test_fmu_passes_fmpy_validation(own_fmus, version):
     assert md.coSimulation is not None and md.modelExchange is None
 
 
+@pytest.mark.fmu
 @pytest.mark.parametrize("version", VERSIONS)
 def test_fmu_layout_binary_and_sources(own_fmus, version):
     names = set(zipfile.ZipFile(own_fmus[version]).namelist())
@@ -52,6 +54,7 @@ def test_fmu_layout_binary_and_sources(own_fmus, version):
         assert "sources/buildDescription.xml" not in names  # FMI 2: <SourceFiles> instead
 
 
+@pytest.mark.fmu
 @pytest.mark.parametrize("version", VERSIONS)
 def test_fmu_sources_compile_without_fmpy(own_fmus, version, tmp_path):
     """Another importer: the declared sources + sources/ as the only include dir."""
@@ -79,6 +82,7 @@ def _constant_torque_run(fmu: str, tl: float, tr: float, stop: float = 1.0):
                                 "wheel_right_radps"])
 
 
+@pytest.mark.fmu
 @pytest.mark.parametrize("version", VERSIONS)
 def test_simulate_fmu_standalone_matches_analytic(own_fmus, version):
     tl, tr = 2.0, 1.0  # N.m
@@ -97,6 +101,7 @@ def test_simulate_fmu_standalone_matches_analytic(own_fmus, version):
     assert res["x_m"][-1] > 0
 
 
+@pytest.mark.fmu
 def test_built_fmus_live_outside_the_tree(own_fmus):
     for p in own_fmus.values():
         assert cache_root().resolve() in p.resolve().parents
@@ -115,6 +120,7 @@ def test_cache_dir_from_env(monkeypatch, tmp_path):
     assert cache_root() == tmp_path / "x" / "wmr-hil" / "fmus"
 
 
+@pytest.mark.fmu
 def test_build_is_reused_when_hash_matches_and_redone_on_force(tmp_path, monkeypatch):
     first = build_fmus(tmp_path)
     assert set(first) == set(VERSIONS) and all(p.is_file() for p in first.values())
@@ -141,6 +147,7 @@ def test_source_hash_follows_the_sources(tmp_path):
     assert fmubuild.source_hash(src) != h0
 
 
+@pytest.mark.fmu
 def test_two_processes_racing_both_get_a_whole_fmu(tmp_path):
     code = ("import sys; from pathlib import Path; from wmr_hil.seam.fmubuild import build_fmus; "
             "from fmpy.validation import validate_fmu; "
@@ -162,6 +169,7 @@ def test_ensure_fmu_rejects_unknown_version():
         ensure_fmu("1.0")
 
 
+@pytest.mark.fmu
 def test_compile_error_is_reported_with_compiler_output(tmp_path):
     src = tmp_path / "broken"
     shutil.copytree(fmubuild.SOURCE_DIR, src)
@@ -172,6 +180,7 @@ def test_compile_error_is_reported_with_compiler_output(tmp_path):
     assert list((tmp_path / "out").iterdir()) == []  # the temp build dir is gone
 
 
+@pytest.mark.fmu
 @pytest.mark.parametrize("version", VERSIONS)
 def test_fmpy_can_rebuild_the_binary_from_the_fmu_sources(own_fmus, version, tmp_path):
     """fmpy's own importer-side build (CMake) from sources/ + the declared source list."""

@@ -147,6 +147,7 @@ def acme_bare(tmp_path):
     return path
 
 
+@pytest.mark.fmu
 def test_cli_prints_and_stores_the_realisation_and_the_fmu(acme_bare, tmp_path):
     code, out, err = run_cli("compare", "case1", "--plant-config", str(acme_bare), "--controllers-list",
                              "ftc", "--json", str(tmp_path / "c.json"), "--record", str(tmp_path / "rec"))
@@ -164,6 +165,7 @@ def test_cli_prints_and_stores_the_realisation_and_the_fmu(acme_bare, tmp_path):
     assert not math.isnan(doc["controllers"]["ftc"]["rmse_position_m"])
 
 
+@pytest.mark.fmu
 def test_own_fmu_is_named_with_its_guid(tmp_path):
     code, out, err = run_cli("run", "case1", "--duration", "0.5", "--json", str(tmp_path / "r.json"))
     assert code == 0, err
@@ -174,6 +176,7 @@ def test_own_fmu_is_named_with_its_guid(tmp_path):
     assert doc["realisation"]["delta_mass_kg"]["detail"] == "native: FMU input 'delta_mass_kg'"
 
 
+@pytest.mark.fmu
 def test_scenario_name_and_exit_2_when_refused_on_the_command_line(acme_bare):
     sc = load_scenario(SCENARIOS / "case2.toml")
     assert {f.channel for f in sc.faults} >= {"v_loss_frac", "omega_loss_frac"}

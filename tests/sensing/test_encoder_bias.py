@@ -75,6 +75,10 @@ def test_ideal_detection_does_not_fire_below_its_threshold():
     assert res.observer["fault_detection_time_s"] is None and res.observer["false_alarms"] == 0
 
 
+#: seed 1 in the default tier, seeds 2 and 3 in the slow tier
+SEEDS = (1, pytest.param(2, marks=pytest.mark.slow), pytest.param(3, marks=pytest.mark.slow))
+
+
 # -- real sensing: the chi^2 detector --------------------------------------------------------
 
 @pytest.fixture(scope="module")
@@ -102,7 +106,7 @@ def b_min():
     return out
 
 
-@pytest.mark.parametrize("seed", [1, 2, 3])
+@pytest.mark.parametrize("seed", SEEDS)
 @pytest.mark.parametrize("sensors", ["lidar", "mocap"])
 @pytest.mark.parametrize("k", [1.5, -2.0, 4.0])
 def test_chi2_detects_a_bias_over_its_detectable_size_at_once(b_min, sensors, seed, k):
@@ -116,7 +120,7 @@ def test_chi2_detects_a_bias_over_its_detectable_size_at_once(b_min, sensors, se
     assert o["false_alarms_per_hour"] == 0 and o["missed_detections"] == 0
 
 
-@pytest.mark.parametrize("seed", [1, 2, 3])
+@pytest.mark.parametrize("seed", SEEDS)
 def test_the_catalogue_bias_is_well_over_the_detectable_size(b_min, seed):
     """encoder_bias's 0.5 rad/s on lidar: 2.7 times the detectable bias (NIS about 7 times
     the threshold), detected by the gyro within 10 ms; half the detectable size is not

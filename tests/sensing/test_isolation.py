@@ -17,7 +17,8 @@ from wmr_hil.sensing.isolation import Isolator
 from wmr_hil.seam.link import make_link
 from wmr_hil.run.runner import run_scenario
 
-SEEDS = (1, 2, 3)
+#: seed 1 in the default tier, seeds 2 and 3 in the slow tier
+SEEDS = (1, pytest.param(2, marks=pytest.mark.slow), pytest.param(3, marks=pytest.mark.slow))
 
 
 def scenario(name, *, seed=None, sensors=None, robot=None, faults=True, duration=None):

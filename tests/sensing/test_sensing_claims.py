@@ -9,6 +9,9 @@ import pytest
 from conftest import SCENARIOS, run_cli
 from wmr_hil.config.scenario import load_scenario
 
+#: claims over whole scenarios (compare of four to six controllers each): the slow tier
+pytestmark = pytest.mark.slow
+
 
 def _compare(tmp_path, scenario, *extra):
     out = tmp_path / f"{scenario}.json"

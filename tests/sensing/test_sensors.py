@@ -173,7 +173,7 @@ def test_sensors_override_from_the_cli(tmp_path):
     assert code == 2 and "--sensors" in err
 
 
-def test_ideal_sensing_is_todays_run_bit_for_bit(tmp_path, case2):
+def test_ideal_sensing_is_todays_run_bit_for_bit(tmp_path, case2, case2_runs):
     """No [sensors], or preset "ideal": no sensor model, no estimator, the paper's
     controllers on the true state; the runs are identical, and equal to the figures of
     the first stage (case 2, reference plant)."""
@@ -195,7 +195,7 @@ def test_ideal_sensing_is_todays_run_bit_for_bit(tmp_path, case2):
     first_stage = {"pid": 0.055815534113902165, "ipid": 0.05766403281291733,
                    "ftc": 0.0007244550919653111}
     for name, value in first_stage.items():
-        a = run_scenario(case2, name, "reference")
+        a = case2_runs[name]  # run_scenario(case2, name, "reference"), shared (recorded)
         b = run_scenario(ideal, name, "reference")
         assert a.metrics == b.metrics and a.observer["fault_detection_time_s"] == \
             b.observer["fault_detection_time_s"]

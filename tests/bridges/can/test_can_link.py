@@ -134,7 +134,8 @@ def last_torque(frames: list[can.Message]) -> dict[str, float]:
 REL_TRACKING, ABS_OBSERVER = 1e-5, 1e-5
 
 # 10 s on virtual; a shorter run on vcan0 in the user-mode VM (slow system calls)
-DURATION = {"virtual": 10.0, "socketcan": 4.0}
+#: the fault is at 3 s: 4 s hold it and a second of the reaction, on either bus
+DURATION = {"virtual": 4.0, "socketcan": 4.0}
 
 
 def test_lockstep_case2_like_matches_reference_plant(bus_cfg):

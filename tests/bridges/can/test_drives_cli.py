@@ -20,6 +20,7 @@ from drives_helpers import link_config  # noqa: E402
 pytestmark = pytest.mark.can
 
 
+@pytest.mark.fmu
 @pytest.mark.parametrize("profile", ("cia402", "odrive", "can"))
 def test_run_out_of_the_box_with_a_frame_log_and_the_pose_source_stated(tmp_path, profile):
     cfg = str(CAN_CONFIG_DIR / f"{profile}.toml")
@@ -45,6 +46,7 @@ def test_run_out_of_the_box_with_a_frame_log_and_the_pose_source_stated(tmp_path
         assert db.get_message_by_name("TorqueCmd").frame_id in ids
 
 
+@pytest.mark.fmu
 def test_compare_writes_one_frame_log_per_controller_and_odometry_is_stated(tmp_path):
     cfg = link_config(tmp_path, "odrive", pose={"source": "odometry"})
     log = tmp_path / "bus.asc"

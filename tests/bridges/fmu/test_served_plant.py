@@ -36,6 +36,7 @@ def run_and_read(tmp_path, *args):
     return stdout, doc["plant_info"], meta["plant"]
 
 
+@pytest.mark.fmu
 @pytest.mark.can
 @pytest.mark.parametrize("profile, plant_config", [("can", None), ("cia402", None), ("odrive", FMI3)])
 def test_can_names_the_fmu_its_node_serves_in_header_json_and_recording(tmp_path, profile, plant_config):
@@ -52,6 +53,7 @@ def test_can_names_the_fmu_its_node_serves_in_header_json_and_recording(tmp_path
     assert meta["fmu"] == info["fmu"] and meta["link"] == "can" and meta["served_plant"] == "fmu"
 
 
+@pytest.mark.fmu
 @pytest.mark.can
 @pytest.mark.parametrize("profile", ("can", "cia402", "odrive"))
 def test_can_reports_the_fmu_the_thread_node_instantiated(tmp_path, profile):
@@ -100,6 +102,7 @@ def test_can_reference_plant_and_external_node_are_stated(tmp_path):
         sim.stop()
 
 
+@pytest.mark.fmu
 @pytest.mark.zenoh
 def test_zenoh_names_the_fmu_its_node_serves_in_header_json_and_recording(tmp_path):
     stdout, info, meta = run_and_read(tmp_path, "--plant", "zenoh", "--plant-config", FMI3)
@@ -110,6 +113,7 @@ def test_zenoh_names_the_fmu_its_node_serves_in_header_json_and_recording(tmp_pa
     assert meta["fmu"] == info["fmu"] and meta["link"] == "zenoh"
 
 
+@pytest.mark.fmu
 @pytest.mark.zenoh
 def test_an_external_zenoh_node_reports_its_own_fmu_on_its_info_queryable():
     from wmr_hil.bridges import zenoh as zb

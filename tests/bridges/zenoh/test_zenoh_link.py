@@ -85,19 +85,21 @@ def assert_same(a: dict, b: dict, tol=TOL):
 # ---------------------------------------------------------------------- equivalence
 
 def test_lockstep_two_processes_matches_reference_plant():
-    ref = run(ReferencePlantLink(RobotParams(), InitialState()))
+    # 4 s: the fault (3 s) and a second of the reaction to it, as in the FMU test below
+    ref = run(ReferencePlantLink(RobotParams(), InitialState()), duration_s=4.0)
     link = zb.ZenohLink(RobotParams(), InitialState(), 1e-3, node="process", plant="reference")
     pid = link.node_pid
     assert pid is not None and pid != os.getpid()
-    res = run(link)
-    assert res.completed and res.ticks == 10000
+    res = run(link, duration_s=4.0)
+    assert res.completed and res.ticks == 4000
     assert_same(res.metrics, ref.metrics)
     assert_same(res.observer, ref.observer)
-    assert link.stats()["rx"] == 10001 and link.lost == 0 and link.malformed == 0
+    assert link.stats()["rx"] == 4001 and link.lost == 0 and link.malformed == 0
     # the node process was stopped by the link's shutdown
     assert link._proc.returncode is not None
 
 
+@pytest.mark.fmu
 def test_lockstep_over_zenoh_matches_fmu_link():
     fmu = pytest.importorskip("wmr_hil.bridges.fmu")
     try:
