@@ -101,10 +101,7 @@ class FmuExchange:
                 fset(comp, self._u_vr, self._c_two, ub, self._c_two)
         t = self._t
         if st > 1:
-            self._running = not (st >= 3)
-            err, cause = self._call_error(self._fn_names[0], st, t, PlantError,
-                                          f" (tau_left_nm = {tau_left_nm!r}, tau_right_nm = {tau_right_nm!r})")
-            raise err from cause
+            self._set_failed(st, t, tau_left_nm, tau_right_nm)
         plan = self._dt_plan
         if plan[0] != dt_s:
             plan = self._plan(dt_s)
@@ -122,14 +119,8 @@ class FmuExchange:
                 if st > 1 or (not fmi2 and self._term.value):
                     t = t + i * h
                     break
-        if st > 1:
-            self._running = False
-            err, cause = self._call_error(self._fn_names[2], st, t, PlantError)
-            raise err from cause
-        if not fmi2 and self._term.value:
-            self._running = False
-            raise PlantError(f"FMU '{self.fmu_file.name}': fmi3DoStep asked to terminate the simulation"
-                             + self._fmu_says(), t_s=t)
+        if st > 1 or (not fmi2 and self._term.value):
+            self._step_failed(st, t)
         self._t = t = self._t + dt_s
         if not self._identity:
             return self._read(t)
@@ -145,6 +136,22 @@ class FmuExchange:
         if not _isfinite(_sum(m)):
             self._non_finite(t, m._asdict())
         return m
+
+    def _step_failed(self, st: int, t: float) -> None:
+        """A doStep failed (status ``st``) or, FMI 3, asked to terminate: raise it."""
+        self._running = False
+        if st > 1:
+            err, cause = self._call_error(self._fn_names[2], st, t, PlantError)
+            raise err from cause
+        raise PlantError(f"FMU '{self.fmu_file.name}': fmi3DoStep asked to terminate the simulation"
+                         + self._fmu_says(), t_s=t)
+
+    def _set_failed(self, st: int, t: float, tau_left_nm: float, tau_right_nm: float) -> None:
+        """The torques' set call failed (status ``st``): raise the plant's error."""
+        self._running = not (st >= 3)
+        err, cause = self._call_error(self._fn_names[0], st, t, PlantError,
+                                      f" (tau_left_nm = {tau_left_nm!r}, tau_right_nm = {tau_right_nm!r})")
+        raise err from cause
 
     def exchange_prototyped(self, tau_left_nm: float, tau_right_nm: float, dt_s: float) -> Measurement:
         """:meth:`exchange` through the prototyped functions, the measurement built by
@@ -171,10 +178,7 @@ class FmuExchange:
         else:
             st = self._set_fn(comp, self._u_vr, 2, ub, 2)
         if st > 1:
-            self._running = not (st >= 3)
-            err, cause = self._call_error(self._fn_names[0], st, t, PlantError,
-                                          f" (tau_left_nm = {tau_left_nm!r}, tau_right_nm = {tau_right_nm!r})")
-            raise err from cause
+            self._set_failed(st, t, tau_left_nm, tau_right_nm)
         plan = self._dt_plan
         if plan[0] != dt_s:
             plan = self._plan(dt_s)
@@ -196,14 +200,8 @@ class FmuExchange:
                 if st > 1 or self._term.value:
                     t = t + i * h
                     break
-        if st > 1:
-            self._running = False
-            err, cause = self._call_error(self._fn_names[2], st, t, PlantError)
-            raise err from cause
-        if self.fmi_version != "2.0" and self._term.value:
-            self._running = False
-            raise PlantError(f"FMU '{self.fmu_file.name}': fmi3DoStep asked to terminate the simulation"
-                             + self._fmu_says(), t_s=t)
+        if st > 1 or (self.fmi_version != "2.0" and self._term.value):
+            self._step_failed(st, t)
         self._t = t = self._t + dt_s
         return self._read(t)
 

@@ -11,7 +11,6 @@ Wall: CMD out, the node runs on its own clock, the freshest STATE is taken from 
 
 from __future__ import annotations
 
-import json
 import math
 import subprocess
 import threading
@@ -21,17 +20,16 @@ from typing import Any
 
 import zenoh
 
-from wmr_hil.exceptions import (ConfigError, LinkInitializationError, LinkTimeoutError,
-                                PlantError)
-from wmr_hil.seam.link import Link
+from wmr_hil.exceptions import ConfigError, LinkTimeoutError, PlantError
+from wmr_hil.seam.link import ConfigKind, Link
 from wmr_hil.control.params import InitialState, RobotParams
 from wmr_hil.control.signals import Measurement
 
 from .check import check_link_config
+from .connect import NodeConnection
 from .node import ZenohPlantNode
-from .process import node_command, start_node, stop_process, wait_ready
-from .session import _endpoints, free_port, loopback_endpoint, open_session, session_config
-from .wire import (MODE_IDS, PROTOCOL_VERSION, SESSION_SLICE, T_ERROR, T_STATE, Keys,
+from .process import stop_process
+from .wire import (MODE_IDS, SESSION_SLICE, T_ERROR, T_STATE, Keys,
                    MalformedPayload, decode, encode_cmd, encode_start, encode_stop, encode_sync,
                    new_session, session_bytes, state_measurement, state_seq)
 
@@ -39,7 +37,7 @@ from .wire import (MODE_IDS, PROTOCOL_VERSION, SESSION_SLICE, T_ERROR, T_STATE, 
 STATE_SEQ_WINDOW = 100_000
 
 
-class ZenohLink(Link):
+class ZenohLink(NodeConnection, Link):
     """The controller end over zenoh. ``node`` says who runs the plant node:
 
     - ``process`` (default): this link spawns ``python -m wmr_hil.bridges.zenoh node`` on a free
@@ -50,6 +48,13 @@ class ZenohLink(Link):
 
     #: ``wmr-hil validate`` on a link config (through the link registry)
     check_config = staticmethod(check_link_config)
+    config_kinds = (ConfigKind("zenoh session config", "a zenoh session config (.json5)",
+                               suffixes=(".json5",), rank=10),
+                    ConfigKind("zenoh key table", "a zenoh key table ([keys], [wire])",
+                               all_of=frozenset(("keys", "wire")), rank=40))
+    #: the transport settings (--link-config) are the zenoh session file
+    cli_options = {"plant_config": "plant_config", "link_config": "session_config"}
+    node_cli = "wmr_hil.bridges.zenoh.cli:register_cli"
 
     name = "zenoh"
 
@@ -58,7 +63,7 @@ class ZenohLink(Link):
                  node: str = "process", plant: str = "fmu",
                  session_config: str | Path | None = None, robot_id: str = "wmr1",
                  connect_timeout_s: float = 10.0, exchange_timeout_s: float = 1.0,
-                 endpoint: str | None = None, rk4_step_s: float = 1e-3, **_ignored: Any):
+                 endpoint: str | None = None, rk4_step_s: float = 1e-3):
         problems = []
         if mode not in MODE_IDS:
             problems.append(f"mode: must be 'lockstep' or 'wall', got {mode!r}")
@@ -124,110 +129,6 @@ class ZenohLink(Link):
             self._shutdown()
             raise
 
-    # set-up ----------------------------------------------------------------------
-    def _connect(self, plant_config: Any, endpoint: str | None, rk4_step_s: float) -> None:
-        deadline = time.monotonic() + self.connect_timeout_s
-        path = self._session_config_path
-        session_config(path, listen=[], connect=[])  # a bad file is bad input: before any node
-        if self.node_kind == "external":
-            connect = [endpoint] if endpoint else None
-            listen = [loopback_endpoint(free_port())] if path is None else None
-        else:
-            node_port = free_port()
-            node_ep = loopback_endpoint(node_port)
-            connect = [node_ep]
-            listen = [loopback_endpoint(free_port())]
-            if self.node_kind == "thread":
-                self._node = ZenohPlantNode(
-                    self.robot, self.initial, robot_id=self.keys.robot_id, plant=self.plant_kind,
-                    plant_config=plant_config, rk4_step_s=rk4_step_s,
-                    session_config_path=path, listen=[node_ep], connect=[])
-                self._node.start_thread()
-            else:
-                self._spawn(node_ep, plant_config, rk4_step_s, deadline)
-        remaining = max(0.05, deadline - time.monotonic())
-        cfg = session_config(path, listen=listen, connect=connect, connect_timeout_s=remaining)
-        self.connect_endpoints = _endpoints(cfg, "connect")
-        self.listen_endpoints = _endpoints(cfg, "listen")
-        s = self.session = open_session(cfg, "controller-end link")
-        k = self.keys
-        if self.time_mode == "lockstep":
-            self._sub_state = s.declare_subscriber(k.state, self._on_state)
-        else:
-            self._sub_state = s.declare_subscriber(k.state, zenoh.handlers.RingChannel(4096))
-        self._pub_sync = s.declare_publisher(k.sync, express=True,
-                                             congestion_control=zenoh.CongestionControl.BLOCK)
-        self._pub_cmd = s.declare_publisher(k.cmd, express=True,
-                                            congestion_control=zenoh.CongestionControl.BLOCK)
-        self._pong = threading.Lock()
-        self._pong.acquire()
-        self._sub_pong = s.declare_subscriber(k.pong, self._on_pong)
-        self._pub_ping = s.declare_publisher(k.ping, express=True)
-        self.node_info = self._wait_node(deadline)
-        self.plant_channels = frozenset(self.node_info.get("channels", ()))
-        for fname in ("mass_kg", "inertia_kgm2", "wheel_radius_m", "half_track_m"):
-            theirs = self.node_info.get("robot", {}).get(fname)
-            ours = getattr(self.robot, fname)
-            if theirs is not None and theirs != ours:
-                raise LinkInitializationError(
-                    f"zenoh: plant node '{self.keys.robot_id}' has robot.{fname} = {theirs}, "
-                    f"this controller expects {ours}")
-
-    def _spawn(self, node_ep: str, plant_config: Any, rk4_step_s: float, deadline: float) -> None:
-        cmd = node_command(node_ep, self.keys.robot_id, self.plant_kind, self.robot, self.initial,
-                           rk4_step_s, plant_config, self._session_config_path)
-        self._proc, self._stderr = start_node(cmd)
-        wait_ready(self._proc, self._stderr, deadline, self.connect_timeout_s)
-
-    def _wait_node(self, deadline: float) -> dict[str, Any]:
-        """Ping the node's info queryable until it answers and sees our publishers."""
-        info = None
-        while info is None:
-            left = deadline - time.monotonic()
-            if left <= 0:
-                raise LinkInitializationError(
-                    f"zenoh: no plant node answered on '{self.keys.info}' via "
-                    f"{self.connect_endpoints} within {self.connect_timeout_s} s")
-            for reply in self.session.get(self.keys.info, timeout=min(left, 0.5)):
-                if reply.ok is not None:
-                    try:
-                        info = json.loads(reply.ok.payload.to_string())
-                    except ValueError:
-                        self.malformed += 1
-                        continue
-                    break
-        if info.get("version") != PROTOCOL_VERSION:
-            raise LinkInitializationError(f"zenoh: plant node speaks protocol version "
-                                          f"{info.get('version')!r}, expected {PROTOCOL_VERSION}")
-        # the node declared its subscribers before its queryable; wait until we see them
-        while not (self._pub_sync.matching_status.matching and self._pub_cmd.matching_status.matching
-                   and self._pub_ping.matching_status.matching):
-            if time.monotonic() > deadline:
-                raise LinkInitializationError(
-                    f"zenoh: plant node answered but does not subscribe to '{self.keys.sync}'")
-            time.sleep(0.001)
-        return info
-
-    def _on_pong(self, sample: zenoh.Sample) -> None:
-        try:
-            self._pong.release()
-        except RuntimeError:
-            pass
-
-    def ping(self, payload: bytes = bytes(35), timeout_s: float = 1.0) -> None:
-        """One raw round trip to the node (diagnostics and the benchmark's baseline)."""
-        self._pong.acquire(blocking=False)
-        self._pub_ping.put(payload)
-        if not self._pong.acquire(timeout=timeout_s):
-            raise LinkTimeoutError(f"zenoh: no pong on '{self.keys.pong}' within {timeout_s} s")
-
-    def node_stats(self, timeout_s: float = 2.0) -> dict[str, int]:
-        """The node's counters (malformed, lost commands, ...), by an info query."""
-        for reply in self.session.get(self.keys.info, timeout=timeout_s):
-            if reply.ok is not None:
-                return json.loads(reply.ok.payload.to_string())["stats"]
-        raise LinkTimeoutError(f"zenoh: no answer on '{self.keys.info}' within {timeout_s} s")
-
     # the seam --------------------------------------------------------------------
     def _on_state(self, sample: zenoh.Sample) -> None:
         """Lockstep: a STATE (or ERROR) answering the SYNC we wait for. Runs on zenoh's
@@ -243,17 +144,10 @@ class ZenohLink(Link):
             except RuntimeError:
                 pass
             return
-        try:
-            typ, seq, body = decode(buf)
-        except MalformedPayload:
-            self.malformed += 1
+        got = self._answer(buf)
+        if got is None:
             return
-        if typ not in (T_STATE, T_ERROR):
-            self.malformed += 1
-            return
-        if buf[SESSION_SLICE] != self._sess:  # not an answer to this link
-            self.foreign += 1
-            return
+        typ, seq, body = got
         if seq != self._expect:
             self.stale += 1
             return
@@ -263,6 +157,23 @@ class ZenohLink(Link):
             self._ready.release()
         except RuntimeError:
             pass
+
+    def _answer(self, buf: bytes) -> tuple[int, int, Any] | None:
+        """A payload on the state key decoded as an answer to this link: ``(type, seq,
+        body)``, or None (counted) when malformed, not a STATE/ERROR, or another
+        session's (another node, an injector)."""
+        try:
+            typ, seq, body = decode(buf)
+        except MalformedPayload:
+            self.malformed += 1
+            return None
+        if typ not in (T_STATE, T_ERROR):
+            self.malformed += 1
+            return None
+        if buf[SESSION_SLICE] != self._sess:  # not an answer to this link
+            self.foreign += 1
+            return None
+        return typ, seq, body
 
     def _await_reply(self, seq: int, what: str, timeout_s: float, t_s: float | None) -> Measurement:
         ok = self._ready.acquire(timeout=min(0.05, timeout_s))
@@ -363,17 +274,10 @@ class ZenohLink(Link):
             if seq >= 0:
                 m = None
             else:
-                try:
-                    typ, seq, m = decode(buf)
-                except MalformedPayload:
-                    self.malformed += 1
+                got = self._answer(buf)
+                if got is None:
                     continue
-                if typ not in (T_STATE, T_ERROR):
-                    self.malformed += 1
-                    continue
-                if buf[SESSION_SLICE] != sess:  # another node or an injector: not ours
-                    self.foreign += 1
-                    continue
+                typ, seq, m = got
                 if typ == T_ERROR:
                     raise PlantError(f"plant node: {m}")
             if last is not None:

@@ -166,11 +166,7 @@ class ZenohPlantNode:
 
     def close(self) -> None:
         with self._lock:
-            if self._plant is not None:
-                try:
-                    self._plant.shutdown()
-                finally:
-                    self._plant = None
+            self._release_plant()
             if self.session is not None:
                 try:
                     self.session.close()
@@ -250,6 +246,9 @@ class ZenohPlantNode:
 
     def _halt(self) -> None:
         self.mode = None
+        self._release_plant()
+
+    def _release_plant(self) -> None:
         if self._plant is not None:
             try:
                 self._plant.shutdown()

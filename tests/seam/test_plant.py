@@ -5,7 +5,7 @@ import math
 import pytest
 
 from wmr_hil.exceptions import LinkInitializationError, UnsupportedChannelError
-from wmr_hil.seam.link import link_class, make_link
+from wmr_hil.seam.link import Link, link_class, make_link
 from wmr_hil.control.params import InitialState, RobotParams
 from wmr_hil.seam.reference import ReferencePlant, ReferencePlantLink, substeps
 
@@ -60,10 +60,9 @@ def test_link_registry_and_channels():
     link = make_link("reference", robot=ROBOT, initial=InitialState())
     with pytest.raises(UnsupportedChannelError, match="delta_mass_kg"):
         link.set_plant_input("wind_mps", 1.0)
-    link.require_channels({"v_loss_frac"})
     link.plant_channels = frozenset()
-    with pytest.raises(UnsupportedChannelError, match="v_loss_frac"):
-        link.require_channels({"v_loss_frac"})
+    with pytest.raises(UnsupportedChannelError, match="it offers: none"):
+        Link.set_plant_input(link, "v_loss_frac", 0.1)  # a plant without the channel
     link.shutdown()
     link.shutdown()  # idempotent
 

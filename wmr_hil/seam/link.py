@@ -146,15 +146,6 @@ class Link(ABC):
             _set(_c, value)
         return setter
 
-    def require_channels(self, channels: set[str] | frozenset[str], what: str = "scenario") -> None:
-        """Refuse at start a schedule that needs channels this plant lacks."""
-        missing = sorted(set(channels) - set(self.plant_channels))
-        if missing:
-            raise UnsupportedChannelError(
-                f"{what} needs plant channel(s) {', '.join(missing)} that plant '{self.name}' "
-                f"does not offer; it offers: {', '.join(sorted(self.plant_channels)) or 'none'}"
-            )
-
     def describe(self) -> dict[str, Any]:
         """What this plant is (the table header, the JSON, the recording meta)."""
         return {"link": self.name}

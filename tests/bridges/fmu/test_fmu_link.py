@@ -104,6 +104,7 @@ def _run_pair(link, ref, n=2000, channels=True, dt=1e-3):
     return worst, a, b
 
 
+@pytest.mark.fmu
 @pytest.mark.parametrize("config", [None, "wmr_plant_fmi3", str(PLANTS / "wmr_plant_fmi2.toml")])
 def test_own_fmu_matches_reference_plant(config):
     with FmuLink(ROBOT, INITIAL, config) as link:
@@ -114,6 +115,7 @@ def test_own_fmu_matches_reference_plant(config):
     assert link.plant_channels == frozenset(PLANT_CHANNELS)
 
 
+@pytest.mark.fmu
 def test_third_party_fmu_matches_reference_plant_through_its_mapping(acme):
     with FmuLink(ROBOT, INITIAL_POSE_ONLY, acme) as link:
         payload = {"delta_mass_kg", "delta_inertia_kgm2"}  # a payload, but no fault inputs
@@ -123,6 +125,7 @@ def test_third_party_fmu_matches_reference_plant_through_its_mapping(acme):
     assert abs(a.omega_radps) > 1.0  # the swap of wheels mattered: a sign error would be visible
 
 
+@pytest.mark.fmu
 def test_other_robot_params_and_rk4_step_reach_the_fmu(acme):
     robot = RobotParams(mass_kg=20.0, inertia_kgm2=3.0, wheel_radius_m=0.15, half_track_m=0.4)
     for cfg in (None, acme):
@@ -132,6 +135,7 @@ def test_other_robot_params_and_rk4_step_reach_the_fmu(acme):
         assert max(worst) <= THIRD_TOL, (cfg, dict(zip(a._fields, worst)))
 
 
+@pytest.mark.fmu
 def test_wheel_speeds_or_body_velocities_are_derived_when_not_mapped():
     for drop in (("v_mps", "omega_radps"), ("wheel_left_radps", "wheel_right_radps")):
         data = _own_dict()
@@ -142,6 +146,7 @@ def test_wheel_speeds_or_body_velocities_are_derived_when_not_mapped():
         assert max(worst) <= 1e-12, (drop, dict(zip(a._fields, worst)))
 
 
+@pytest.mark.fmu
 def test_communication_step_splits_exchange_into_do_steps():
     data = _own_dict()
     data["fmu"]["communication_step_s"] = 0.0005
@@ -166,6 +171,7 @@ def test_an_unknown_option_is_refused_by_name():
         make_link("fmu", robot=ROBOT, initial=INITIAL, plant_config=None, ignored_option=1)
 
 
+@pytest.mark.fmu
 def test_start_twice_resets_and_registry_builds_the_link():
     link = make_link("fmu", robot=ROBOT, initial=INITIAL, plant_config=None, dt_s=1e-3)
     assert isinstance(link, FmuLink) and link.name == "fmu" and link.time_mode == "lockstep"
@@ -180,6 +186,7 @@ def test_start_twice_resets_and_registry_builds_the_link():
         link.exchange(0.0, 0.0, 1e-3)
 
 
+@pytest.mark.fmu
 def test_shutdown_without_start_frees_everything():
     link = FmuLink(ROBOT, INITIAL)
     unzipdir = Path(link._unzipdir)
@@ -204,6 +211,7 @@ def test_mapping_file_missing():
         FmuLink(ROBOT, INITIAL, "no/such.toml")
 
 
+@pytest.mark.fmu
 def test_corrupt_fmu_files(tmp_path):
     data = _own_dict()
     (tmp_path / "garbage.fmu").write_bytes(b"\x00not a zip at all" * 10)
@@ -229,6 +237,7 @@ def _rezip(src: Path, dst: Path, drop=lambda n: False, edit=None) -> Path:
     return dst
 
 
+@pytest.mark.fmu
 def test_fmu_without_binary_for_this_platform(tmp_path):
     _rezip(ensure_fmu("2.0"), tmp_path / "nobin.fmu", drop=lambda n: n.startswith("binaries/"))
     data = _own_dict()
@@ -240,6 +249,7 @@ def test_fmu_without_binary_for_this_platform(tmp_path):
     assert "it has binaries for: none" in msg and "sources" in msg
 
 
+@pytest.mark.fmu
 def test_model_exchange_only_fmu(tmp_path):
     def to_me(xml: str) -> str:
         xml = re.sub(r"<CoSimulation modelIdentifier=\"wmr_plant\"[^>]*>", '<ModelExchange modelIdentifier="wmr_plant">', xml)
@@ -252,6 +262,7 @@ def test_model_exchange_only_fmu(tmp_path):
         FmuLink(ROBOT, INITIAL, _write(tmp_path, data))
 
 
+@pytest.mark.fmu
 def test_fmi_version_in_mapping_is_checked(tmp_path):
     data = _own_dict()
     data["fmu"] = {"path": str(ensure_fmu("2.0")), "fmi_version": "3.0"}
@@ -259,6 +270,7 @@ def test_fmi_version_in_mapping_is_checked(tmp_path):
         FmuLink(ROBOT, INITIAL, data)
 
 
+@pytest.mark.fmu
 def test_unknown_variable_lists_the_ones_that_exist(acme):
     data = _acme_dict()
     data["measurements"]["wheel_left_radps"] = {"variable": "v_left"}
@@ -269,6 +281,7 @@ def test_unknown_variable_lists_the_ones_that_exist(acme):
     assert isinstance(ei.value, ConfigError) and isinstance(ei.value, LinkInitializationError)
 
 
+@pytest.mark.fmu
 def test_wrong_causality_and_unknown_parameter_reported_together():
     data = _own_dict()
     data["commands"]["tau_left_nm"] = "x_m"
@@ -337,21 +350,22 @@ def test_unset_path_variable(monkeypatch):
         FmuLink(ROBOT, INITIAL_POSE_ONLY, THIRD / "thirdparty.toml")
 
 
+@pytest.mark.fmu
 def test_unmapped_plant_channel_raises_unsupported(acme):
     with FmuLink(ROBOT, INITIAL_POSE_ONLY, acme) as link:
         link.start()
         with pytest.raises(UnsupportedChannelError, match=r"plant 'fmu' has no plant-side channel 'v_loss_frac'; it offers: delta_inertia_kgm2, delta_mass_kg"):
             link.set_plant_input("v_loss_frac", 0.2)
-        with pytest.raises(UnsupportedChannelError, match="needs plant channel"):
-            link.require_channels({"omega_loss_frac"})
 
 
+@pytest.mark.fmu
 def test_initial_state_the_mapping_cannot_set_is_refused(acme):
     with FmuLink(ROBOT, InitialState(v_mps=0.5), acme) as link:  # ACME has no initial speed
         with pytest.raises(LinkInitializationError, match=r"initial\.v_mps = 0\.5 but FMU 'acme_drive_fmi3\.fmu' starts at v_mps = 0\.0"):
             link.start()
 
 
+@pytest.mark.fmu
 def test_bad_parameter_value_is_refused_by_the_fmu():
     with FmuLink(RobotParams(mass_kg=-1.0), INITIAL) as link:
         with pytest.raises(LinkInitializationError) as ei:
@@ -364,6 +378,7 @@ def test_bad_parameter_value_is_refused_by_the_fmu():
 # ---- mid-run failures ------------------------------------------------------------------------
 
 
+@pytest.mark.fmu
 def test_failing_do_step_raises_plant_error_with_time_and_status(acme):
     link = FmuLink(ROBOT, INITIAL_POSE_ONLY, _acme_dict(fail_at_s=0.25))
     link.start()
@@ -382,6 +397,7 @@ def test_failing_do_step_raises_plant_error_with_time_and_status(acme):
     assert link._slave is None and link._unzipdir is None
 
 
+@pytest.mark.fmu
 def test_non_finite_output_raises_plant_error_naming_the_output(acme):
     with FmuLink(ROBOT, INITIAL_POSE_ONLY, _acme_dict(nan_at_s=0.1)) as link:
         link.start()
@@ -393,6 +409,7 @@ def test_non_finite_output_raises_plant_error_naming_the_output(acme):
     assert "omega_radps = nan (derived)" in str(ei.value)
 
 
+@pytest.mark.fmu
 def test_own_fmu_reports_a_non_finite_state():
     with FmuLink(ROBOT, INITIAL) as link:
         link.start()
@@ -404,6 +421,7 @@ def test_own_fmu_reports_a_non_finite_state():
     assert "fmi2DoStep failed with status 3 (error)" in msg and "state became non-finite" in msg
 
 
+@pytest.mark.fmu
 def test_non_finite_torque_is_refused():
     with FmuLink(ROBOT, INITIAL, "wmr_plant_fmi3") as link:
         link.start()
