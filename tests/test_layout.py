@@ -251,7 +251,7 @@ def _package_folders() -> set[Path]:
 
 def test_every_package_folder_has_an_init_with_a_docstring():
     folders = _package_folders()
-    assert ROOT / "bridges" / "can" / "profiles" in folders
+    assert ROOT / "bridges" / "can" in folders and ROOT / "wmr_hil" / "control" in folders
     bad = []
     for d in sorted(folders):
         init = d / "__init__.py"
