@@ -57,7 +57,8 @@ class DriveProfile(ABC):
     PROCESS_COMMAND: str | None = None
     #: its one-line help
     BRIDGE_HELP = "serve the profile's simulated drives on a CAN bus"
-    #: the packaged link config ``bridge`` reads without ``--link-config`` (in configs/can)
+    #: the link config ``bridge`` reads without ``--link-config``: a name in configs/can, or
+    #: an absolute path (a plug-in's own file)
     DEFAULT_LINK_CONFIG = "can.toml"
     #: the link calls :meth:`supervise` after every exchange (else every state_check_every)
     supervise_every_tick = False
