@@ -361,13 +361,8 @@ def unreadable(monkeypatch):
     monkeypatch.setattr(inputs, "open", guarded, raising=False)
 
 
-#: the cases that load the plant FMU before they refuse (the `fmu` mark)
-NEEDS_FMU = {c[0] for c in CASES if c[0].startswith("fmu.")} | {"num--duration=nan"}
-
-
-@pytest.mark.parametrize("cid,argv,frags", [
-    pytest.param(*c, marks=pytest.mark.fmu) if c[0] in NEEDS_FMU else c for c in CASES],
-    ids=[c[0] for c in CASES])
+@pytest.mark.fmu  # the tree's broken FMUs are made from the built one
+@pytest.mark.parametrize("cid,argv,frags", CASES, ids=[c[0] for c in CASES])
 def test_bad_input_exits_2_naming_it(tree, unreadable, cid, argv, frags):
     args = [a.replace("{T}", str(tree)) for a in argv]
     code, out, err = run_cli(*args)
@@ -397,6 +392,7 @@ REAL = [
 
 @pytest.mark.parametrize("argv", REAL, ids=["binary-scenario", "nan-duration", "folder-robot",
                                             "json-parent", "zenoh-node-json", "can-node-json"])
+@pytest.mark.fmu  # the tree (see above)
 def test_real_process_bad_input_has_no_traceback(tree, argv):
     args = [a.replace("{T}", str(tree)) for a in argv]
     p = subprocess.run([sys.executable, "-m", "wmr_hil.cli", *args], capture_output=True,

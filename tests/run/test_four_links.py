@@ -55,6 +55,7 @@ def test_bus_off_on_can_stops_the_run_safely(tmp_path):
 
 
 @pytest.mark.zenoh
+@pytest.mark.fmu  # the zenoh node serves the FMU
 def test_can_only_faults_are_refused_on_zenoh_at_start():
     sc = load_scenario(SCENARIOS / "bus_off.toml")
     with pytest.raises(UnsupportedChannelError, match="only on a CAN bus; link 'zenoh'"):

@@ -137,6 +137,7 @@ def test_build_is_reused_when_hash_matches_and_redone_on_force(tmp_path, monkeyp
     assert len(calls) == 4
 
 
+@pytest.mark.fmu  # the hash covers the compiler's version
 def test_source_hash_follows_the_sources(tmp_path):
     src = tmp_path / "src"
     shutil.copytree(fmubuild.SOURCE_DIR, src)
