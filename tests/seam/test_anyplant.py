@@ -149,11 +149,11 @@ def _check_equal(name, plant, doc, ref):
 @pytest.mark.fmu
 @pytest.mark.parametrize("name", sorted(OUTCOMES))
 def test_every_shipped_scenario_on_both_third_party_plants(name, mappings, runs):
-    ref = runs(name)
     for i, plant in enumerate(PLANTS):
         expected = OUTCOMES[name][i]
         doc = runs(name, plant)
         if expected == RUNS:
+            ref = runs(name)  # our own FMU's compare, only where there is one to compare with
             assert not isinstance(ref, Exception), ref
             assert not isinstance(doc, Exception), doc
             _check_equal(name, plant, doc, ref)
