@@ -74,9 +74,7 @@ def error_names(bits: int, firmware: str) -> str:
 
 def decode_heartbeat(data: bytes, firmware: str) -> tuple[int, int]:
     """(axis error bits, axis state)."""
-    if len(data) != 8:
-        raise ValueError(f"Heartbeat: expected 8 bytes, got {len(data)}")
-    err, state, *_ = _HB5.unpack(data) if firmware == "0.5" else _HB6.unpack(data)
+    err, state, *_ = _unpack(_HB5 if firmware == "0.5" else _HB6, data, "Heartbeat")
     return err, state
 
 
@@ -87,11 +85,16 @@ def encode_heartbeat(err: int, state: int, firmware: str, flags: int = 0) -> byt
     return _HB6.pack(err, state, 0, flags & 1, 0)
 
 
+def _unpack(layout: struct.Struct, data: bytes, what: str) -> tuple:
+    """``data`` unpacked by ``layout``; a payload of another length is refused, naming ``what``."""
+    if len(data) != layout.size:
+        raise ValueError(f"{what}: expected {layout.size} bytes, got {len(data)}")
+    return layout.unpack(data)
+
+
 def decode_encoder_estimates(data: bytes) -> tuple[float, float]:
     """(position in turns, velocity in turns/s), motor side."""
-    if len(data) != 8:
-        raise ValueError(f"Get_Encoder_Estimates: expected 8 bytes, got {len(data)}")
-    pos, vel = _FF.unpack(data)
+    pos, vel = _unpack(_FF, data, "Get_Encoder_Estimates")
     if not (math.isfinite(pos) and math.isfinite(vel)):
         raise ValueError(f"Get_Encoder_Estimates: non-finite ({pos!r}, {vel!r})")
     return pos, vel
@@ -106,9 +109,7 @@ def encode_torque(tau_nm: float) -> bytes:
 
 
 def decode_torque(data: bytes) -> float:
-    if len(data) != 4:
-        raise ValueError(f"Set_Input_Torque: expected 4 bytes, got {len(data)}")
-    (t,) = _F.unpack(data)
+    (t,) = _unpack(_F, data, "Set_Input_Torque")
     if not math.isfinite(t):
         raise ValueError(f"Set_Input_Torque: non-finite {t!r}")
     return t
@@ -119,9 +120,7 @@ def encode_u32(v: int) -> bytes:
 
 
 def decode_u32(data: bytes, what: str) -> int:
-    if len(data) != 4:
-        raise ValueError(f"{what}: expected 4 bytes, got {len(data)}")
-    return _I.unpack(data)[0]
+    return _unpack(_I, data, what)[0]
 
 
 def encode_controller_mode(control: int, input_mode: int) -> bytes:
@@ -129,9 +128,7 @@ def encode_controller_mode(control: int, input_mode: int) -> bytes:
 
 
 def decode_controller_mode(data: bytes) -> tuple[int, int]:
-    if len(data) != 8:
-        raise ValueError(f"Set_Controller_Mode: expected 8 bytes, got {len(data)}")
-    return _II.unpack(data)
+    return _unpack(_II, data, "Set_Controller_Mode")
 
 
 def encode_pair_f32(a: float, b: float) -> bytes:
@@ -139,9 +136,7 @@ def encode_pair_f32(a: float, b: float) -> bytes:
 
 
 def decode_get_error(data: bytes) -> tuple[int, int]:
-    if len(data) != 8:
-        raise ValueError(f"Get_Error: expected 8 bytes, got {len(data)}")
-    return _II.unpack(data)
+    return _unpack(_II, data, "Get_Error")
 
 
 def encode_get_error(active: int, disarm_reason: int) -> bytes:
