@@ -253,7 +253,7 @@ def _add_scenario_args(p: argparse.ArgumentParser, many: bool = False) -> None:
                         "PlotJuggler) or both")
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(bridges: bool = True) -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="wmr-hil", description=__doc__)
     sub = ap.add_subparsers(dest="command", required=True)
 
@@ -329,7 +329,9 @@ def build_parser() -> argparse.ArgumentParser:
     d.set_defaults(func=cmd_drives_check)
 
     p = sub.add_parser("bridge", help="run a plant node on a bus (CAN, zenoh, CiA 402, ODrive)")
-    add_bridge_commands(p.add_subparsers(dest="bridge", required=True))
+    bsub = p.add_subparsers(dest="bridge", required=True)
+    if bridges:  # the node commands import every link class: only when asked for
+        add_bridge_commands(bsub)
     return ap
 
 
@@ -350,7 +352,8 @@ def add_bridge_commands(bsub: Any) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    ap = build_parser(bridges="bridge" in argv)
     args = ap.parse_args(argv)
     if args.command == "bridge":  # a node started by a link ends with it
         from wmr_hil.run.procs import die_with_parent
