@@ -3,28 +3,17 @@
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 from typing import Any
 
 import zenoh
 
 from wmr_hil.exceptions import ConfigError
+from wmr_hil.run.mcap_record import jsonable
 
 from .session import _endpoints, free_port, loopback_endpoint, open_session
 from .session import session_config as _session_config  # the class's argument shadows the name
 from .wire import PROTOCOL_VERSION, Keys
-
-
-def _finite(x: Any) -> Any:
-    """JSON-safe: non-finite floats become None."""
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    if isinstance(x, dict):
-        return {str(k): _finite(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_finite(v) for v in x]
-    return x
 
 
 class ZenohTelemetryPublisher:
@@ -78,7 +67,7 @@ class ZenohTelemetryPublisher:
         msg = {"v": PROTOCOL_VERSION, "seq": self.published, "robot": self.keys.robot_id,
                "tick": tick, "t_s": t, "pose": pose, "errors": errors or {},
                "fault_estimates": fault_estimates or {}, "timing": timing or {}, **extra}
-        self._pub.put(json.dumps(_finite(msg), allow_nan=False, separators=(",", ":"),
+        self._pub.put(json.dumps(jsonable(msg), allow_nan=False, separators=(",", ":"),
                                  default=str))
         self.published += 1
         return True

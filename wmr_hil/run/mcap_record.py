@@ -64,13 +64,15 @@ def _schema(channel: str, fields: Sequence[str]) -> bytes:
                        "required": list(fields)}).encode()
 
 
-def _jsonable(obj: Any) -> Any:
+def jsonable(obj: Any) -> Any:
+    """JSON-safe: non-finite floats become None, keys str, tuples lists, the unknown its str
+    (used by the zenoh telemetry publisher too)."""
     if isinstance(obj, float) and not math.isfinite(obj):
         return None
     if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
+        return {str(k): jsonable(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
+        return [jsonable(v) for v in obj]
     return obj if isinstance(obj, (str, int, float, bool)) or obj is None else str(obj)
 
 
@@ -95,7 +97,7 @@ class McapSink:
         self._f = open(self.path, "wb")
         self._w = Writer(self._f, chunk_size=1 << 20, compression=CompressionType.ZSTD)
         self._w.start(profile="", library="wmr-hil")
-        self._w.add_metadata("wmr-hil", {"meta": json.dumps(_jsonable(meta))})
+        self._w.add_metadata("wmr-hil", {"meta": json.dumps(jsonable(meta))})
         self._out = []  # (channel id, row indices, "%r" template)
         for ch, cols in layout.items():
             if not cols:
@@ -145,7 +147,7 @@ class McapSink:
         self.closed = True
         try:
             if result is not None:
-                self._w.add_metadata("result", {"result": json.dumps(_jsonable(result))})
+                self._w.add_metadata("result", {"result": json.dumps(jsonable(result))})
             self._w.finish()
         finally:
             self._f.close()
