@@ -18,22 +18,22 @@ _sum = sum
 class FmuExchange:
     """Mixin of :class:`~.link.FmuLink`: everything a running link does per tick."""
 
-    def _set_inputs(self, what: str) -> None:
-        st = self._set_fn(self._component, self._u_vr, 2, self._u_buf) if self.fmi_version == "2.0" \
-            else self._set_fn(self._component, self._u_vr, 2, self._u_buf, 2)
+    def _set_reals(self, vr_arr, buf, n: int, exc_type, detail: str) -> None:
+        """Set ``n`` Real (FMI 2) / Float64 (FMI 3) variables from ctypes arrays; a status above
+        fmiWarning raises ``exc_type`` with the FMU's message and ``detail``."""
+        st = self._set_fn(self._component, vr_arr, n, buf) if self.fmi_version == "2.0" \
+            else self._set_fn(self._component, vr_arr, n, buf, n)
         if st > 1:
-            err, cause = self._call_error(self._fn_names[0], st, self._t, PlantError, f" ({what})")
+            err, cause = self._call_error(self._fn_names[0], st, self._t, exc_type, detail)
             raise err from cause
+
+    def _set_inputs(self, what: str) -> None:
+        self._set_reals(self._u_vr, self._u_buf, 2, PlantError, f" ({what})")
 
     def _set_channel(self, channel: str, value: float) -> None:
         vr_arr, buf, scale, offset = self._chan[channel]
         buf[0] = scale * value + offset
-        st = self._set_fn(self._component, vr_arr, 1, buf) if self.fmi_version == "2.0" \
-            else self._set_fn(self._component, vr_arr, 1, buf, 1)
-        if st > 1:
-            err, cause = self._call_error(self._fn_names[0], st, self._t, PlantError,
-                                          f" (plant_channels.{channel} = {value!r})")
-            raise err from cause
+        self._set_reals(vr_arr, buf, 1, PlantError, f" (plant_channels.{channel} = {value!r})")
 
     def set_plant_input(self, channel: str, value: float) -> None:
         if channel not in self._chan:

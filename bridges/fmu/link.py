@@ -269,12 +269,7 @@ class FmuLink(FmuExchange, Link):
     def _set_scalar(self, vr: int, value: float, where: str, exc_type) -> None:
         arr_vr = (ctypes.c_uint * 1)(vr)
         arr = (ctypes.c_double * 1)(value)
-        st = self._set_fn(self._component, arr_vr, 1, arr) if self.fmi_version == "2.0" \
-            else self._set_fn(self._component, arr_vr, 1, arr, 1)
-        if st > 1:
-            err, cause = self._call_error(self._fn_names[0], st, self._t, exc_type,
-                                          f" ({where}: {self._names.get(vr, vr)} = {value!r})")
-            raise err from cause
+        self._set_reals(arr_vr, arr, 1, exc_type, f" ({where}: {self._names.get(vr, vr)} = {value!r})")
 
     def command_zero(self) -> None:
         """Zero torque (the FMU inputs' zero-torque values); a no-op when not running."""
