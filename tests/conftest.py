@@ -1,3 +1,4 @@
+import os
 import sys
 from pathlib import Path
 
@@ -54,11 +55,39 @@ def run_cli(*args: str):
 
 
 @pytest.fixture(scope="session")
-def case2_runs(case2, tmp_path_factory):
-    """pid, ipid and ftc on case 2 (reference plant), recorded."""
-    from wmr_hil.run.runner import run_scenario
-    rec = tmp_path_factory.mktemp("case2_rec")
-    runs = {n: run_scenario(case2, n, "reference", record_dir=rec) for n in ("pid", "ipid", "ftc")}
-    for r in runs.values():
-        r.extra["record_dir"] = rec
-    return runs
+def shared_dir(tmp_path_factory):
+    """A folder every xdist worker of this session sees (the session's own without xdist)."""
+    base = tmp_path_factory.getbasetemp()
+    return base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base
+
+
+def computed_once(shared_dir: Path, name: str, compute):
+    """``compute()`` once per test session, whichever xdist worker asks first; the others
+    wait for it (a file lock) and read its pickled result."""
+    import fcntl
+    import pickle
+
+    done = shared_dir / f"{name}.pickle"
+    with open(shared_dir / f"{name}.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if done.is_file():
+            return pickle.loads(done.read_bytes())
+        value = compute()
+        tmp = done.with_suffix(".tmp")
+        tmp.write_bytes(pickle.dumps(value))
+        tmp.replace(done)
+        return value
+
+
+@pytest.fixture(scope="session")
+def case2_runs(case2, shared_dir):
+    """pid, ipid and ftc on case 2 (reference plant), recorded; computed once per session."""
+    def compute():
+        from wmr_hil.run.runner import run_scenario
+        rec = shared_dir / "case2_rec"
+        rec.mkdir()
+        runs = {n: run_scenario(case2, n, "reference", record_dir=rec) for n in ("pid", "ipid", "ftc")}
+        for r in runs.values():
+            r.extra["record_dir"] = rec
+        return runs
+    return computed_once(shared_dir, "case2_runs", compute)
