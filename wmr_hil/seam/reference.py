@@ -130,49 +130,37 @@ class ReferencePlant:
         x, y, th, v, w = self.x, self.y, self.th, self.v, self.w
         ql, qr = (self.tau_ml, self.tau_mr) if lag else (ul, ur)
         cos, sin = math.cos, math.sin
+        # stages k2, k3, k4: (how far along the step, the weight in the sum); 1.0 * k == k
+        stages = ((0.5 * hs, 2.0), (0.5 * hs, 2.0), (hs, 1.0))
+        dl = dr = 0.0
         for _ in range(n):
             # k1
-            a1v, a1w = acc(v, w, ql, qr, m, I)
+            av, aw = acc(v, w, ql, qr, m, I)
             if lag:
-                d1l = (ul - ql) / tm; d1r = (ur - qr) / tm
-            k1x = cv * v * cos(th); k1y = cv * v * sin(th); k1t = cw * w
-            # k2
-            v2 = v + 0.5 * hs * a1v; w2 = w + 0.5 * hs * a1w; th2 = th + 0.5 * hs * k1t
+                dl = (ul - ql) / tm; dr = (ur - qr) / tm
+            kt = cw * w
+            sx = cv * v * cos(th); sy = cv * v * sin(th); st = kt
+            sv, sw, sl, sr = av, aw, dl, dr
+            for c, g in stages:
+                vs = v + c * av; ws = w + c * aw; ths = th + c * kt
+                if lag:
+                    qls = ql + c * dl; qrs = qr + c * dr
+                else:
+                    qls, qrs = ql, qr
+                av, aw = acc(vs, ws, qls, qrs, m, I)
+                if lag:
+                    dl = (ul - qls) / tm; dr = (ur - qrs) / tm
+                kt = cw * ws
+                sx += g * (cv * vs * cos(ths)); sy += g * (cv * vs * sin(ths)); st += g * kt
+                sv += g * av; sw += g * aw; sl += g * dl; sr += g * dr
+            x += hs / 6.0 * sx
+            y += hs / 6.0 * sy
+            th += hs / 6.0 * st
+            v += hs / 6.0 * sv
+            w += hs / 6.0 * sw
             if lag:
-                ql2 = ql + 0.5 * hs * d1l; qr2 = qr + 0.5 * hs * d1r
-            else:
-                ql2, qr2 = ql, qr
-            a2v, a2w = acc(v2, w2, ql2, qr2, m, I)
-            if lag:
-                d2l = (ul - ql2) / tm; d2r = (ur - qr2) / tm
-            k2x = cv * v2 * cos(th2); k2y = cv * v2 * sin(th2); k2t = cw * w2
-            # k3
-            v3 = v + 0.5 * hs * a2v; w3 = w + 0.5 * hs * a2w; th3 = th + 0.5 * hs * k2t
-            if lag:
-                ql3 = ql + 0.5 * hs * d2l; qr3 = qr + 0.5 * hs * d2r
-            else:
-                ql3, qr3 = ql, qr
-            a3v, a3w = acc(v3, w3, ql3, qr3, m, I)
-            if lag:
-                d3l = (ul - ql3) / tm; d3r = (ur - qr3) / tm
-            k3x = cv * v3 * cos(th3); k3y = cv * v3 * sin(th3); k3t = cw * w3
-            # k4
-            v4 = v + hs * a3v; w4 = w + hs * a3w; th4 = th + hs * k3t
-            if lag:
-                ql4 = ql + hs * d3l; qr4 = qr + hs * d3r
-            else:
-                ql4, qr4 = ql, qr
-            a4v, a4w = acc(v4, w4, ql4, qr4, m, I)
-            k4x = cv * v4 * cos(th4); k4y = cv * v4 * sin(th4); k4t = cw * w4
-            x += hs / 6.0 * (k1x + 2.0 * k2x + 2.0 * k3x + k4x)
-            y += hs / 6.0 * (k1y + 2.0 * k2y + 2.0 * k3y + k4y)
-            th += hs / 6.0 * (k1t + 2.0 * k2t + 2.0 * k3t + k4t)
-            v += hs / 6.0 * (a1v + 2.0 * a2v + 2.0 * a3v + a4v)
-            w += hs / 6.0 * (a1w + 2.0 * a2w + 2.0 * a3w + a4w)
-            if lag:
-                d4l = (ul - ql4) / tm; d4r = (ur - qr4) / tm
-                ql += hs / 6.0 * (d1l + 2.0 * d2l + 2.0 * d3l + d4l)
-                qr += hs / 6.0 * (d1r + 2.0 * d2r + 2.0 * d3r + d4r)
+                ql += hs / 6.0 * sl
+                qr += hs / 6.0 * sr
         self.x, self.y, self.th, self.v, self.w = x, y, th, v, w
         self.tau_ml, self.tau_mr = ql, qr
         self.t += h
