@@ -20,13 +20,41 @@ class InputMatrix:
     torque limit (the inner loop applies A^-1 and the saturation, :meth:`InnerLoop.update`).
     The oracle sets ``m`` and ``I`` to the true values as they change."""
 
-    __slots__ = ("r", "R", "m", "I", "tau_max")
+    __slots__ = ("r", "R", "_m", "_I", "tau_max", "k_v", "k_w", "rm", "rI")
 
     def __init__(self, mass_kg: float, inertia_kgm2: float, wheel_radius_m: float,
                  half_track_m: float, tau_max_nm: float):
         self.r, self.R = wheel_radius_m, half_track_m
-        self.m, self.I = mass_kg, inertia_kgm2
+        self._m, self._I = mass_kg, inertia_kgm2
         self.tau_max = tau_max_nm
+        self._derive()
+
+    def _derive(self) -> None:
+        # the products A^-1 and A need, formed once (in the order the formulas multiply,
+        # so every torque is the same float): 0.5 r m, 0.5 r I, r m, r I
+        r = self.r
+        self.k_v = 0.5 * r * self._m
+        self.k_w = 0.5 * r * self._I
+        self.rm = r * self._m
+        self.rI = r * self._I
+
+    @property
+    def m(self) -> float:
+        return self._m
+
+    @m.setter
+    def m(self, mass_kg: float) -> None:
+        self._m = mass_kg
+        self._derive()
+
+    @property
+    def I(self) -> float:  # noqa: E743 (the paper's name)
+        return self._I
+
+    @I.setter
+    def I(self, inertia_kgm2: float) -> None:  # noqa: E743
+        self._I = inertia_kgm2
+        self._derive()
 
 
 class AlgebraicFEstimator:
@@ -221,13 +249,10 @@ class InnerLoop:
         # tau = A^-1 a, clipped per wheel to +-tau_max; the accelerations the clipped
         # torques give (A tau) drive the anti-windup and the F estimator
         A = self.A
-        r = A.r
         R = A.R
-        m = A.m
-        I = A.I
         tm = A.tau_max
-        sv = 0.5 * r * m * a_v
-        sw = 0.5 * r * I * a_w / R
+        sv = A.k_v * a_v            # 0.5 r m a_v
+        sw = A.k_w * a_w / R        # 0.5 r I a_w / R
         tl = sv + sw
         tr = sv - sw
         if tl > tm:
@@ -238,8 +263,8 @@ class InnerLoop:
             tr = tm
         elif tr < -tm:
             tr = -tm
-        av_ach = (tl + tr) / (r * m)
-        aw_ach = R * (tl - tr) / (r * I)
+        av_ach = (tl + tr) / A.rm
+        aw_ach = R * (tl - tr) / A.rI
         self.a_v = a_v
         self.a_w = a_w
         # anti-windup: integrate unless saturated in the direction the error pushes
