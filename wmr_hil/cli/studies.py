@@ -64,7 +64,7 @@ def with_fault(sc: Scenario, channel: str, size: float, ramp_in_s: float,
     """``sc`` with its faults replaced by one velocity loss on ``channel``."""
     import copy
     out = copy.copy(sc)
-    f = FaultSpec(channel, "plant", onset_s, math.inf, "step", size, ramp_in_s=ramp_in_s,
+    f = FaultSpec(channel, "plant", onset_s, math.inf, "step", value=size, ramp_in_s=ramp_in_s,
                   where="faults[0]")
     out.fault_list = [f]
     out.faults = list(sc.model_error) + [f]

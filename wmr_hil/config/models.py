@@ -16,6 +16,7 @@ from pydantic import (AfterValidator, BaseModel, ConfigDict, Discriminator, Fiel
 from wmr_hil.control.controllers import ControllerSpec
 from wmr_hil.control.params import InitialState, RobotParams
 from wmr_hil.seam.faults import FaultSpec
+from wmr_hil.seam.schedule import Magnitude
 from wmr_hil.control.trajectories import Trajectory, make_trajectory
 from wmr_hil.sensing.spec import EstimatorModel, SensorsModel
 
@@ -199,14 +200,15 @@ class EvaluationModel(BaseModel):
     expect_stop: bool = False
 
 
-class FaultEntry(BaseModel):
+class _FaultEntry(BaseModel):
     """One scheduled fault (``[[faults]]``) or plant-channel profile (``[[model_error]]``).
 
     ``channel``: a plant channel (delta_mass_kg, delta_inertia_kgm2, v_loss_frac,
     omega_loss_frac), an actuator (tau_left, tau_right), a sensor (x_m, y_m, theta_rad,
     v_mps, omega_radps, wheel_left_radps, wheel_right_radps, or the groups pose, encoders)
     or ``bus``. ``kind`` says what happens (see :mod:`wmr_hil.seam.faults`); the magnitude
-    follows ``profile`` over ``[start_s, end_s)``.
+    (the fields of :class:`~wmr_hil.seam.schedule.Magnitude`: value, slope_per_s, offset,
+    amplitude, omega_radps, phase_rad, ramp_in_s) follows ``profile`` over ``[start_s, end_s)``.
     """
 
     model_config = _STRICT
@@ -215,24 +217,20 @@ class FaultEntry(BaseModel):
     profile: Literal["step", "ramp", "sinusoid", "v_proportional_sinusoid"] = "step"
     start_s: NonNeg = 0.0
     end_s: Pos | None = None
-    value: float = 0.0
-    slope_per_s: float = 0.0
-    offset: float = 0.0
-    amplitude: float = 0.0
-    omega_radps: float = 0.0
-    phase_rad: float = 0.0
     probability: Annotated[float, Field(ge=0, le=1)] = 0.0
     burst_length: Annotated[int, Field(ge=1)] = 1
     delay_s: NonNeg = 0.0
     seed: int | None = None
-    #: incipient fault: the magnitude rises linearly from 0 over this long [s]
-    ramp_in_s: NonNeg = 0.0
 
     def spec(self, where: str, default_seed: int) -> FaultSpec:
         d = self.model_dump()
         d["end_s"] = math.inf if d["end_s"] is None else d["end_s"]
         d["seed"] = default_seed if d["seed"] is None else d["seed"]
         return FaultSpec(where=where, **d)
+
+
+#: the incipient fault's ramp_in_s: the magnitude rises linearly from 0 over this long [s]
+FaultEntry = _schema_of(Magnitude, _FaultEntry, {"ramp_in_s": NonNeg})
 
 
 class IsolationModel(BaseModel):

@@ -10,12 +10,12 @@ from __future__ import annotations
 import collections
 import math
 import random
-from dataclasses import dataclass
+from dataclasses import KW_ONLY, dataclass
 from typing import Any
 
 from wmr_hil.control.signals import PLANT_CHANNELS, Measurement
 from wmr_hil.seam.frames import FrameFaultSpec, burst_lost
-from wmr_hil.seam.schedule import PROFILE_FIELDS, ScheduledChannel
+from wmr_hil.seam.schedule import PROFILE_FIELDS, Magnitude, ScheduledChannel
 
 ACTUATOR_CHANNELS = ("tau_left", "tau_right")
 ACTUATOR_KINDS = ("loss_of_effectiveness", "bias", "stuck", "saturation", "dropout")
@@ -36,27 +36,22 @@ _IDX = {name: i for i, name in enumerate(Measurement._fields)}
 
 
 @dataclass(frozen=True)
-class FaultSpec:
-    """One fault as the scenario declares it."""
+class FaultSpec(Magnitude):
+    """One fault as the scenario declares it: channel, kind, window and profile (positional
+    or by keyword), the magnitude (:class:`~wmr_hil.seam.schedule.Magnitude`: value, ...,
+    ramp_in_s, the incipient fault's rise from start_s) and the rest by keyword."""
 
     channel: str
     kind: str = PLANT_KIND
     start_s: float = 0.0
     end_s: float = math.inf
     profile: str = "step"
-    value: float = 0.0
-    slope_per_s: float = 0.0
-    offset: float = 0.0
-    amplitude: float = 0.0
-    omega_radps: float = 0.0
-    phase_rad: float = 0.0
+    _: KW_ONLY
     probability: float = 0.0
     burst_length: int = 1
     delay_s: float = 0.0
     seed: int = 0
     where: str = "faults"  # where it was declared (for messages)
-    #: incipient fault: the magnitude rises linearly over this long from start_s
-    ramp_in_s: float = 0.0
 
     @property
     def category(self) -> str:

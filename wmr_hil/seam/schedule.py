@@ -20,12 +20,13 @@ import math
 from dataclasses import dataclass, fields
 
 
-@dataclass(frozen=True, slots=True)
-class ScheduledChannel:
-    channel: str
-    profile: str
-    start_s: float = 0.0
-    end_s: float = math.inf
+@dataclass(frozen=True, slots=True, kw_only=True)
+class Magnitude:
+    """A magnitude profile's parameters, declared once: a :class:`ScheduledChannel`, a fault
+    (:class:`~wmr_hil.seam.faultspec.FaultSpec`) and a scenario's ``[[faults]]`` entry
+    (:class:`~wmr_hil.config.models.FaultEntry`, its fields made from these) carry them.
+    Keyword-only (after each class's own positional fields)."""
+
     value: float = 0.0
     slope_per_s: float = 0.0
     offset: float = 0.0
@@ -34,6 +35,14 @@ class ScheduledChannel:
     phase_rad: float = 0.0
     #: incipient fault: the profile's value times min(1, (t - start_s) / ramp_in_s)
     ramp_in_s: float = 0.0
+
+
+@dataclass(frozen=True, slots=True)
+class ScheduledChannel(Magnitude):
+    channel: str
+    profile: str
+    start_s: float = 0.0
+    end_s: float = math.inf
 
     def value_at(self, t: float) -> float:
         if self.ramp_in_s > 0.0 and self.start_s <= t < self.end_s:
@@ -70,9 +79,9 @@ class ScheduledChannel:
         return self.value_at
 
 
-#: the magnitude profile's fields, declared once (above): a fault (``FaultSpec``) and a
-#: scenario's ``[[faults]]`` entry carry the same names
-PROFILE_FIELDS: tuple[str, ...] = tuple(f.name for f in fields(ScheduledChannel))[1:]
+#: the magnitude profile's fields (the window, the profile, :class:`Magnitude`): a fault
+#: (``FaultSpec``) and a scenario's ``[[faults]]`` entry carry the same names
+PROFILE_FIELDS: tuple[str, ...] = ("profile", "start_s", "end_s") + tuple(f.name for f in fields(Magnitude))
 
 
 class Schedule:
