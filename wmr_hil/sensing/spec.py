@@ -92,30 +92,27 @@ def _strict() -> ConfigDict:
     return ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True, strict=True)
 
 
-class PoseModel(BaseModel):
-    model_config = _strict()
-    enabled: bool = True
-    rate_hz: Pos | None = None
-    latency_s: NonNeg | None = None
-    sigma_xy_m: NonNeg | None = None
-    sigma_theta_rad: NonNeg | None = None
-    outlier_probability: Prob | None = None
-    outlier_sigma_m: NonNeg | None = None
-    outlier_sigma_theta_rad: NonNeg | None = None
+def _overrides_of(dc: type, name: str, limits: dict[str, Any], enabled: bool) -> Any:
+    """The table that overrides fields of the dataclass ``dc``: each of its fields, in
+    order, optional (None: the preset's value), of the type ``limits`` gives it (default:
+    a non-negative float); ``enabled = false`` switches the source off where it may be."""
+    unknown = set(limits) - {f.name for f in fields(dc)}
+    if unknown:
+        raise TypeError(f"{name}: limits for fields that {dc.__name__} does not have: {sorted(unknown)}")
+    from pydantic import create_model
+    extra: dict[str, Any] = {"enabled": (bool, True)} if enabled else {}
+    return create_model(name, __config__=_strict(), **extra,
+                        **{f.name: (limits.get(f.name, NonNeg) | None, None) for f in fields(dc)})
 
 
-class EncodersModel(BaseModel):
-    model_config = _strict()
-    counts_per_rev: Annotated[int, Field(ge=0, le=2 ** 40)] | None = None
-    noise_counts: NonNeg | None = None
-
-
-class GyroModel(BaseModel):
-    model_config = _strict()
-    enabled: bool = True
-    rate_hz: Pos | None = None
-    sigma_radps: NonNeg | None = None
-    bias_radps: float | None = None
+#: [sensors.pose], [sensors.encoders], [sensors.gyro]: the fields of their specs
+PoseModel = _overrides_of(PoseSourceSpec, "PoseModel",
+                          {"rate_hz": Pos, "outlier_probability": Prob}, enabled=True)
+EncodersModel = _overrides_of(EncoderSpec, "EncodersModel",
+                              {"counts_per_rev": Annotated[int, Field(ge=0, le=2 ** 40)]},
+                              enabled=False)
+GyroModel = _overrides_of(GyroSpec, "GyroModel", {"rate_hz": Pos, "bias_radps": float},
+                          enabled=True)
 
 
 class SensorsModel(BaseModel):
