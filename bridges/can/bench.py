@@ -230,13 +230,22 @@ class OnBench:
     """The node interface the link expects, for simulated drives living on a
     :class:`SimBench` (``self.bench``): its thread, its stop, its plant and counts."""
 
-    def put_on_bench(self, plant_factory: Callable[[], Link], cfg: Any, **bus: Any) -> None:
+    def __init__(self, plant_factory: Callable[[], Link], cfg: Any, *,
+                 interface: str = "virtual", channel: str = "vcan0", bitrate: int | None = None,
+                 mode: str = "lockstep", bus: can.BusABC | None = None, dt_s: float = 1e-3):
         """``self.cfg`` and ``self.bench`` for a real-drive config (its pose source: a
-        simulated localisation node with ``pose.source = "can"``; its ``sim`` section)."""
+        simulated localisation node with ``pose.source = "can"``; its ``sim`` section), then
+        the profile's own simulated drives on it (:meth:`add_drives`)."""
         self.cfg = cfg
         loc = cfg.pose.localisation_node_id if cfg.pose.source == "can" else None
         self.bench = SimBench(plant_factory, loc_node_id=loc,
-                              heartbeat_period_s=cfg.sim.heartbeat_period_ms / 1000.0, **bus)
+                              heartbeat_period_s=cfg.sim.heartbeat_period_ms / 1000.0,
+                              interface=interface, channel=channel, bitrate=bitrate, mode=mode, bus=bus)
+        self.add_drives(cfg, mode, dt_s)
+
+    def add_drives(self, cfg: Any, mode: str, dt_s: float) -> None:
+        """The profile's simulated drives on ``self.bench`` (``dt_s``: the lockstep step)."""
+        raise NotImplementedError
 
     def start_thread(self):
         self.bench.start_thread()

@@ -19,7 +19,7 @@ from __future__ import annotations
 import logging
 import math
 import struct
-from typing import Any, Callable
+from typing import Any
 
 import can
 import canopen
@@ -227,12 +227,8 @@ class SimCia402Drive:
 class SimCia402Drives(OnBench):
     """The two simulated drives of one bench, and what they share: SYNC and NMT."""
 
-    def __init__(self, plant_factory: Callable[[], Any], cfg: Cia402Config, *,
-                 interface: str = "virtual", channel: str = "vcan0", bitrate: int | None = None,
-                 mode: str = "lockstep", bus: can.BusABC | None = None, dt_s: float = 1e-3):
+    def add_drives(self, cfg: Cia402Config, mode: str, dt_s: float) -> None:
         # dt_s: unused, a CiA 402 drive takes its step from 0x60C2
-        self.put_on_bench(plant_factory, cfg, interface=interface, channel=channel,
-                          bitrate=bitrate, mode=mode, bus=bus)
         self.net = canopen.Network(self.bench.bus)  # SDO responses go out through it; no notifier
         self.vel_unit = cfg.velocity_unit_radps()
         self.drives = [SimCia402Drive(self, cfg.wheels[w], cfg.sim.misbehave.get(w)) for w in WHEELS]

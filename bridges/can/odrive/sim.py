@@ -20,7 +20,6 @@ start): ``axis_error@N`` (heartbeat axis error, axis to IDLE), ``heartbeat_stops
 from __future__ import annotations
 
 import math
-from typing import Any, Callable
 
 import can
 
@@ -139,11 +138,7 @@ class SimOdriveAxis:
 class SimOdriveAxes(OnBench):
     """The two simulated axes of one bench (the ``odrive`` profile's simulated side)."""
 
-    def __init__(self, plant_factory: Callable[[], Any], cfg: OdriveConfig, *,
-                 interface: str = "virtual", channel: str = "vcan0", bitrate: int | None = None,
-                 mode: str = "lockstep", bus: can.BusABC | None = None, dt_s: float = 1e-3):
-        self.put_on_bench(plant_factory, cfg, interface=interface, channel=channel,
-                          bitrate=bitrate, mode=mode, bus=bus)
+    def add_drives(self, cfg: OdriveConfig, mode: str, dt_s: float) -> None:
         self.mode = mode
         self.dt_s = dt_s
         self.axes = [SimOdriveAxis(self, cfg.wheels[w], cfg.sim.misbehave.get(w)) for w in WHEELS]
