@@ -22,6 +22,7 @@ import can
 from wmr_hil.seam.link import Link
 from wmr_hil.control.signals import Measurement
 
+from .drives_config import parse_misbehaviour
 from .faultbus import open_bus
 from .frames import FAULT_PLANT, NMT_OPERATIONAL
 from .plants import channel_mask
@@ -266,3 +267,15 @@ class OnBench:
 
     def stats(self) -> dict[str, int]:
         return self.bench.stats()
+
+
+class DriveOnBench:
+    """One simulated drive (one wheel) of an :class:`OnBench` group: its group and bench,
+    its wheel and node id, and how it is told to misbehave (``sim.misbehave``)."""
+
+    def __init__(self, group: OnBench, wheel: Any, misbehave: str | None):
+        self.group = group
+        self.bench = group.bench
+        self.wheel = wheel
+        self.id = wheel.node_id
+        self.kind, self.after = parse_misbehaviour(misbehave)

@@ -24,8 +24,8 @@ from typing import Any
 import can
 import canopen
 
-from ..bench import OnBench
-from ..drives_config import WHEELS, WheelConfig, parse_misbehaviour
+from ..bench import DriveOnBench, OnBench
+from ..drives_config import WHEELS, WheelConfig
 from . import objects as co
 from .config import Cia402Config
 
@@ -35,15 +35,11 @@ _DYNAMIC = (co.STATUSWORD, co.MODES_DISPLAY, co.VELOCITY_ACTUAL, co.POSITION_ACT
             co.TORQUE_ACTUAL, co.ERROR_REGISTER)
 
 
-class SimCia402Drive:
+class SimCia402Drive(DriveOnBench):
     """One simulated CiA 402 drive (one wheel)."""
 
     def __init__(self, group: "SimCia402Drives", wheel: WheelConfig, misbehave: str | None):
-        self.group = group
-        self.bench = group.bench
-        self.wheel = wheel
-        self.id = wheel.node_id
-        self.kind, self.after = parse_misbehaviour(misbehave)
+        super().__init__(group, wheel, misbehave)
         self.node = canopen.LocalNode(self.id, group.cfg.eds)
         self.node.network = group.net
         self.node.sdo.network = group.net

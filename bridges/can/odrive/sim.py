@@ -23,20 +23,16 @@ import math
 
 import can
 
-from ..bench import OnBench
-from ..drives_config import WHEELS, WheelConfig, parse_misbehaviour
+from ..bench import DriveOnBench, OnBench
+from ..drives_config import WHEELS, WheelConfig
 from . import proto as op
 from .config import OdriveConfig
 
 
-class SimOdriveAxis:
+class SimOdriveAxis(DriveOnBench):
     def __init__(self, group: "SimOdriveAxes", wheel: WheelConfig, misbehave: str | None):
-        self.group = group
-        self.bench = group.bench
-        self.wheel = wheel
-        self.id = wheel.node_id
+        super().__init__(group, wheel, misbehave)
         self.fw = group.cfg.firmware
-        self.kind, self.after = parse_misbehaviour(misbehave)
         self.state = op.AXIS_IDLE
         self.error = 0
         self.disarm = 0  # the error bits of the last disarm (0.6 Get_Error)
