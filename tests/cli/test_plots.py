@@ -4,6 +4,7 @@ on a log scale, where the after-fault differences between controllers show."""
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from conftest import run_cli
 from wmr_hil.cli.plot import _eval_start, _onset, plot_recordings, position_error_panel
@@ -40,6 +41,7 @@ def test_position_error_panel_starts_at_the_evaluation_and_is_log_scaled(case2_r
     plt.close(fig)
 
 
+@pytest.mark.slow  # two whole figure sets of 40 s runs; the default tier plots in test_recording
 def test_every_figure_set_has_it(case2_runs, tmp_path):
     rec = case2_runs["ftc"].extra["record_dir"]
     paths = [rec / f"case2_{n}_reference.csv" for n in ("pid", "ftc")]

@@ -44,6 +44,7 @@ def test_case2_same_metrics_on_every_link(case2, reference, plant):
 
 @pytest.mark.fmu
 @pytest.mark.can
+@pytest.mark.slow  # 15 s of CAN lockstep before the bus-off; test_can_faults has it on the bus
 def test_bus_off_on_can_stops_the_run_safely(tmp_path):
     code, out, err = run_cli("run", str(SCENARIOS / "bus_off.toml"), "--plant", "can",
                              "--duration", "16", "--json", str(tmp_path / "b.json"))
