@@ -1,5 +1,4 @@
 /* FMI 2.0 co-simulation wrapper around the wmr_plant core (thin: states, checks, logging). */
-#include <stdarg.h>
 #include <stdio.h>
 #include <string.h>
 #include <math.h>
@@ -19,27 +18,19 @@ typedef struct {
     State state;
 } Instance;
 
-static void logf_(Instance *c, fmi2Status status, const char *category, const char *fmt, ...) {
-    char buf[512];
-    va_list ap;
-    if (!c || !c->cb.logger) return;
-    if (status < fmi2Error && !c->logging_on) return;
-    va_start(ap, fmt);
-    vsnprintf(buf, sizeof(buf), fmt, ap);
-    va_end(ap);
+typedef fmi2Status WmrStatus;
+typedef fmi2ValueReference WmrValueReference;
+#define WMR_OK fmi2OK
+#define WMR_ERROR fmi2Error
+#define WMR_FMI "fmi2"
+
+static void wmr_log(Instance *c, fmi2Status status, const char *category, const char *text) {
+    if (!c->cb.logger) return;
     /* pass the text as an argument: a '%' in it must not be read as a format */
-    c->cb.logger(c->cb.componentEnvironment, c->name, status, category, "%s", buf);
+    c->cb.logger(c->cb.componentEnvironment, c->name, status, category, "%s", text);
 }
 
-static fmi2Status fail(Instance *c, const char *fn, const char *why) {
-    logf_(c, fmi2Error, "logStatusError", "%s: %s", fn, why);
-    return fmi2Error;
-}
-
-static fmi2Status unsupported(fmi2Component c, const char *fn) {
-    logf_((Instance *)c, fmi2Error, "logStatusError", "%s: not supported by wmr_plant", fn);
-    return fmi2Error;
-}
+#include "wrapper_common.h"
 
 const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
 const char *fmi2GetVersion(void) { return fmi2Version; }
@@ -47,9 +38,7 @@ const char *fmi2GetVersion(void) { return fmi2Version; }
 fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nCategories,
                                const fmi2String categories[]) {
     (void)nCategories; (void)categories;
-    if (!c) return fmi2Error;
-    ((Instance *)c)->logging_on = loggingOn ? 1 : 0;
-    return fmi2OK;
+    return set_debug_logging((Instance *)c, loggingOn);
 }
 
 fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
@@ -104,86 +93,18 @@ fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
     return fmi2OK;
 }
 
-fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
-    Instance *inst = (Instance *)c;
-    char why[256];
-    double t;
-    if (!inst) return fmi2Error;
-    if (inst->state != ST_INIT) return fail(inst, "fmi2ExitInitializationMode", "not in initialization mode");
-    t = inst->plant.time;
-    if (wmr_initialize(&inst->plant, why, sizeof(why))) {
-        inst->state = ST_ERROR;
-        return fail(inst, "fmi2ExitInitializationMode", why);
-    }
-    inst->plant.time = t;
-    wmr_update_outputs(&inst->plant);
-    inst->state = ST_STEP;
-    return fmi2OK;
-}
+fmi2Status fmi2ExitInitializationMode(fmi2Component c) { return exit_initialization((Instance *)c); }
 
-fmi2Status fmi2Terminate(fmi2Component c) {
-    Instance *inst = (Instance *)c;
-    if (!inst) return fmi2Error;
-    if (inst->state != ST_STEP) return fail(inst, "fmi2Terminate", "only allowed after initialization");
-    inst->state = ST_TERMINATED;
-    return fmi2OK;
-}
+fmi2Status fmi2Terminate(fmi2Component c) { return terminate((Instance *)c); }
 
-fmi2Status fmi2Reset(fmi2Component c) {
-    Instance *inst = (Instance *)c;
-    if (!inst) return fmi2Error;
-    wmr_set_start_values(&inst->plant);
-    inst->state = ST_INSTANTIATED;
-    return fmi2OK;
-}
+fmi2Status fmi2Reset(fmi2Component c) { return reset((Instance *)c); }
 
 fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[]) {
-    Instance *inst = (Instance *)c;
-    size_t i;
-    if (!inst) return fmi2Error;
-    if (nvr > 0 && (!vr || !value)) return fail(inst, "fmi2GetReal", "NULL argument");
-    for (i = 0; i < nvr; i++) {
-        if (vr[i] >= WMR_N_VARS) {
-            char why[96];
-            snprintf(why, sizeof(why), "unknown value reference %u", vr[i]);
-            return fail(inst, "fmi2GetReal", why);
-        }
-        value[i] = inst->plant.val[vr[i]];
-    }
-    return fmi2OK;
+    return get_reals((Instance *)c, "fmi2GetReal", vr, nvr, value, nvr);
 }
 
 fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Real value[]) {
-    Instance *inst = (Instance *)c;
-    char why[256];
-    size_t i;
-    int params_changed = 0;
-    if (!inst) return fmi2Error;
-    if (inst->state == ST_ERROR || inst->state == ST_TERMINATED) return fail(inst, "fmi2SetReal", "not allowed after an error or fmi2Terminate");
-    if (nvr > 0 && (!vr || !value)) return fail(inst, "fmi2SetReal", "NULL argument");
-    for (i = 0; i < nvr; i++) {
-        unsigned int r = vr[i];
-        if (r >= WMR_N_VARS || !(wmr_is_param(r) || wmr_is_input(r))) {
-            snprintf(why, sizeof(why), "variable %s (value reference %u) is not settable", wmr_var_name(r), r);
-            return fail(inst, "fmi2SetReal", why);
-        }
-        if (wmr_is_param(r) && inst->state == ST_STEP) {
-            snprintf(why, sizeof(why), "parameter %s is fixed: set it before fmi2ExitInitializationMode", wmr_var_name(r));
-            return fail(inst, "fmi2SetReal", why);
-        }
-        if (wmr_check_value(r, value[i], why, sizeof(why))) return fail(inst, "fmi2SetReal", why);
-    }
-    for (i = 0; i < nvr; i++) {
-        inst->plant.val[vr[i]] = value[i];
-        params_changed |= wmr_is_param(vr[i]);
-    }
-    if (params_changed) {
-        double t = inst->plant.time;
-        wmr_initialize(&inst->plant, NULL, 0); /* outputs follow the start values */
-        inst->plant.time = t;
-    }
-    wmr_update_outputs(&inst->plant); /* v_real, omega_real depend on the loss inputs */
-    return fmi2OK;
+    return set_reals((Instance *)c, "fmi2SetReal", vr, nvr, value, nvr);
 }
 
 fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Integer value[]) {
@@ -243,23 +164,8 @@ fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReferenc
 
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
                       fmi2Real communicationStepSize, fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
-    Instance *inst = (Instance *)c;
-    char why[320];
     (void)noSetFMUStatePriorToCurrentPoint;
-    if (!inst) return fmi2Error;
-    if (inst->state != ST_STEP) {
-        return fail(inst, "fmi2DoStep", inst->state == ST_ERROR ? "the instance is in the error state"
-                                                                 : "not initialized");
-    }
-    if (wmr_step(&inst->plant, communicationStepSize, why, sizeof(why))) {
-        inst->state = ST_ERROR;
-        logf_(inst, fmi2Error, "logStatusError", "fmi2DoStep at t = %.9g s, h = %g s: %s",
-              currentCommunicationPoint, communicationStepSize, why);
-        return fmi2Error;
-    }
-    inst->plant.time = currentCommunicationPoint + communicationStepSize;
-    inst->plant.val[VR_TIME] = inst->plant.time;
-    return fmi2OK;
+    return do_step((Instance *)c, currentCommunicationPoint, communicationStepSize, NULL);
 }
 
 fmi2Status fmi2CancelStep(fmi2Component c) { return unsupported(c, "fmi2CancelStep (doStep is synchronous)"); }

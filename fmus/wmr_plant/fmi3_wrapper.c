@@ -1,7 +1,6 @@
 /* FMI 3.0 co-simulation wrapper around the wmr_plant core (thin: states, checks, logging).
  * Functions wmr_plant does not support (other types, clocks, model exchange, FMU state...)
  * are exported, log why, and return fmi3Error, so every importer can load the binary. */
-#include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -21,35 +20,24 @@ typedef struct {
     State state;
 } Instance;
 
-static void logf_(Instance *c, fmi3Status status, const char *category, const char *fmt, ...) {
-    char buf[512];
-    va_list ap;
-    if (!c || !c->log) return;
-    if (status < fmi3Error && !c->logging_on) return;
-    va_start(ap, fmt);
-    vsnprintf(buf, sizeof(buf), fmt, ap);
-    va_end(ap);
-    c->log(c->env, status, category, buf);
+typedef fmi3Status WmrStatus;
+typedef fmi3ValueReference WmrValueReference;
+#define WMR_OK fmi3OK
+#define WMR_ERROR fmi3Error
+#define WMR_FMI "fmi3"
+
+static void wmr_log(Instance *c, fmi3Status status, const char *category, const char *text) {
+    if (c->log) c->log(c->env, status, category, text);
 }
 
-static fmi3Status fail(Instance *c, const char *fn, const char *why) {
-    logf_(c, fmi3Error, "logStatusError", "%s: %s", fn, why);
-    return fmi3Error;
-}
-
-static fmi3Status unsupported(fmi3Instance c, const char *fn) {
-    logf_((Instance *)c, fmi3Error, "logStatusError", "%s: not supported by wmr_plant", fn);
-    return fmi3Error;
-}
+#include "wrapper_common.h"
 
 const char *fmi3GetVersion(void) { return fmi3Version; }
 
 fmi3Status fmi3SetDebugLogging(fmi3Instance instance, fmi3Boolean loggingOn, size_t nCategories,
                                const fmi3String categories[]) {
     (void)nCategories; (void)categories;
-    if (!instance) return fmi3Error;
-    ((Instance *)instance)->logging_on = loggingOn ? 1 : 0;
-    return fmi3OK;
+    return set_debug_logging((Instance *)instance, loggingOn);
 }
 
 fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName, fmi3String instantiationToken,
@@ -124,111 +112,32 @@ fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean tolera
     return fmi3OK;
 }
 
-fmi3Status fmi3ExitInitializationMode(fmi3Instance instance) {
-    Instance *c = (Instance *)instance;
-    char why[256];
-    if (!c) return fmi3Error;
-    if (c->state != ST_INIT) return fail(c, "fmi3ExitInitializationMode", "not in initialization mode");
-    if (wmr_initialize(&c->plant, why, sizeof(why))) {
-        c->state = ST_ERROR;
-        return fail(c, "fmi3ExitInitializationMode", why);
-    }
-    wmr_update_outputs(&c->plant);
-    c->state = ST_STEP;
-    return fmi3OK;
-}
+fmi3Status fmi3ExitInitializationMode(fmi3Instance instance) { return exit_initialization((Instance *)instance); }
 
-fmi3Status fmi3Terminate(fmi3Instance instance) {
-    Instance *c = (Instance *)instance;
-    if (!c) return fmi3Error;
-    if (c->state != ST_STEP) return fail(c, "fmi3Terminate", "only allowed after initialization");
-    c->state = ST_TERMINATED;
-    return fmi3OK;
-}
+fmi3Status fmi3Terminate(fmi3Instance instance) { return terminate((Instance *)instance); }
 
-fmi3Status fmi3Reset(fmi3Instance instance) {
-    Instance *c = (Instance *)instance;
-    if (!c) return fmi3Error;
-    wmr_set_start_values(&c->plant);
-    c->state = ST_INSTANTIATED;
-    return fmi3OK;
-}
+fmi3Status fmi3Reset(fmi3Instance instance) { return reset((Instance *)instance); }
 
 fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference valueReferences[],
                           size_t nValueReferences, fmi3Float64 values[], size_t nValues) {
-    Instance *c = (Instance *)instance;
-    size_t i;
-    if (!c) return fmi3Error;
-    if (nValues != nValueReferences) return fail(c, "fmi3GetFloat64", "all variables are scalars: nValues must equal nValueReferences");
-    if (nValueReferences > 0 && (!valueReferences || !values)) return fail(c, "fmi3GetFloat64", "NULL argument");
-    for (i = 0; i < nValueReferences; i++) {
-        if (valueReferences[i] >= WMR_N_VARS) {
-            char why[96];
-            snprintf(why, sizeof(why), "unknown value reference %u", valueReferences[i]);
-            return fail(c, "fmi3GetFloat64", why);
-        }
-        values[i] = c->plant.val[valueReferences[i]];
-    }
-    return fmi3OK;
+    return get_reals((Instance *)instance, "fmi3GetFloat64", valueReferences, nValueReferences, values, nValues);
 }
 
 fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference valueReferences[],
                           size_t nValueReferences, const fmi3Float64 values[], size_t nValues) {
-    Instance *c = (Instance *)instance;
-    char why[256];
-    size_t i;
-    int params_changed = 0;
-    if (!c) return fmi3Error;
-    if (c->state == ST_ERROR || c->state == ST_TERMINATED) return fail(c, "fmi3SetFloat64", "not allowed after an error or fmi3Terminate");
-    if (nValues != nValueReferences) return fail(c, "fmi3SetFloat64", "all variables are scalars: nValues must equal nValueReferences");
-    if (nValueReferences > 0 && (!valueReferences || !values)) return fail(c, "fmi3SetFloat64", "NULL argument");
-    for (i = 0; i < nValueReferences; i++) {
-        unsigned int r = valueReferences[i];
-        if (r >= WMR_N_VARS || !(wmr_is_param(r) || wmr_is_input(r))) {
-            snprintf(why, sizeof(why), "variable %s (value reference %u) is not settable", wmr_var_name(r), r);
-            return fail(c, "fmi3SetFloat64", why);
-        }
-        if (wmr_is_param(r) && c->state == ST_STEP) {
-            snprintf(why, sizeof(why), "parameter %s is fixed: set it before fmi3ExitInitializationMode", wmr_var_name(r));
-            return fail(c, "fmi3SetFloat64", why);
-        }
-        if (wmr_check_value(r, values[i], why, sizeof(why))) return fail(c, "fmi3SetFloat64", why);
-    }
-    for (i = 0; i < nValueReferences; i++) {
-        c->plant.val[valueReferences[i]] = values[i];
-        params_changed |= wmr_is_param(valueReferences[i]);
-    }
-    if (params_changed) wmr_initialize(&c->plant, NULL, 0); /* outputs follow the start values */
-    wmr_update_outputs(&c->plant); /* v_real, omega_real depend on the loss inputs */
-    return fmi3OK;
+    return set_reals((Instance *)instance, "fmi3SetFloat64", valueReferences, nValueReferences, values, nValues);
 }
 
 fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoint,
                       fmi3Float64 communicationStepSize, fmi3Boolean noSetFMUStatePriorToCurrentPoint,
                       fmi3Boolean *eventHandlingNeeded, fmi3Boolean *terminateSimulation,
                       fmi3Boolean *earlyReturn, fmi3Float64 *lastSuccessfulTime) {
-    Instance *c = (Instance *)instance;
-    char why[320];
     (void)noSetFMUStatePriorToCurrentPoint;
-    if (!c) return fmi3Error;
+    if (!instance) return fmi3Error;
     if (eventHandlingNeeded) *eventHandlingNeeded = fmi3False;
     if (terminateSimulation) *terminateSimulation = fmi3False;
     if (earlyReturn) *earlyReturn = fmi3False;
-    if (c->state != ST_STEP) {
-        if (lastSuccessfulTime) *lastSuccessfulTime = c->plant.time;
-        return fail(c, "fmi3DoStep", c->state == ST_ERROR ? "the instance is in the error state" : "not initialized");
-    }
-    if (wmr_step(&c->plant, communicationStepSize, why, sizeof(why))) {
-        c->state = ST_ERROR;
-        if (lastSuccessfulTime) *lastSuccessfulTime = currentCommunicationPoint;
-        logf_(c, fmi3Error, "logStatusError", "fmi3DoStep at t = %.9g s, h = %g s: %s",
-              currentCommunicationPoint, communicationStepSize, why);
-        return fmi3Error;
-    }
-    c->plant.time = currentCommunicationPoint + communicationStepSize;
-    c->plant.val[VR_TIME] = c->plant.time;
-    if (lastSuccessfulTime) *lastSuccessfulTime = c->plant.time;
-    return fmi3OK;
+    return do_step((Instance *)instance, currentCommunicationPoint, communicationStepSize, lastSuccessfulTime);
 }
 
 /* ---- not supported: exported so that the binary loads everywhere ---------------------- */
