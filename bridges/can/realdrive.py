@@ -237,6 +237,29 @@ class RealDriveProfile(LocalisationClient, DriveProfile):
         self._cyclic = True
         return self.link.complete(x, y, th, wl, wr, 0.0, 0.0, True)
 
+    def on_frame(self, f: can.Message) -> bool:
+        """A frame of the profile's own table (``self._kind``) goes to :meth:`_on_own`, any
+        other to :meth:`_off_table` (the localisation node's, else unlisted); a bad payload
+        is counted. True when it completed the cycle."""
+        fid = f.arbitration_id
+        k = None if (f.is_extended_id or f.is_remote_frame) else self._kind.get(fid)
+        data = f.data
+        try:
+            if k is None:
+                if not self._off_table(f, fid, data):
+                    return False
+            elif not self._on_own(f, fid, k, data):
+                return False
+        except ValueError:
+            self.link.count("bad_payload")
+            return False
+        return self._try_complete(f)
+
+    def _on_own(self, f: can.Message, fid: int, k: Any, data: bytes) -> bool:
+        """Decode and supervise one frame of the profile's table (``k``: its entry there);
+        False when it cannot complete the cycle. A bad payload raises ValueError."""
+        raise NotImplementedError
+
     def _try_complete(self, f: can.Message) -> bool:
         """The cycle is complete when both wheels (and, from the bus, the pose of this cycle)
         are in: hand the measurement to the link."""

@@ -210,46 +210,36 @@ class Cia402Profile(Cia402BringUp, RealDriveProfile):
         send(can.Message(arbitration_id=0x080, is_extended_id=False, is_rx=False,
                          data=self._sync_data if ov == 0 else bytes([(n - 1) % ov + 1])))
 
-    def on_frame(self, f: can.Message) -> bool:
-        fid = f.arbitration_id
-        k = None if (f.is_extended_id or f.is_remote_frame) else self._kind.get(fid)
-        data = f.data
-        try:
-            if k is None:
-                if not self._off_table(f, fid, data):
-                    return False
-            elif self._cyclic and k != _K_HB and k != _K_EMCY and not self._budget.admit(fid, data, f.timestamp):
-                return False  # a TPDO no SYNC of ours explains (two senders: counted, judged)
-            elif k == _K_TL or k == _K_TR:
-                w = 0 if k == _K_TL else 1
-                sw, vel, tq = decode_tpdo1(data)
-                self.statusword[w] = sw
-                self.torque_actual[w] = tq
-                if self._cyclic and sw & 0x6F != 0x27:
-                    self._left_enabled(w, sw)
-                if w == 0:
-                    self._wl = vel * self._vel_k[0]
-                else:
-                    self._wr = vel * self._vel_k[1]
-            elif k == _K_HB:
-                self._on_heartbeat(self._wheel_of[fid - 0x700], data, f.timestamp)
-                return False
-            elif k == _K_EMCY:
-                self._on_emcy(self._wheel_of[fid - 0x080], data)
-                return False
-            else:  # _K_POS
-                if len(data) != 4:
-                    raise ValueError(f"TPDO2: expected 4 bytes, got {len(data)}")
-                w = self._wheel_of[fid - 0x280]
-                raw = _I32.unpack(data)[0]
-                # int32 increments wrap: the step since the last one, modulo 2^32
-                self._pos_sum[w] += (raw - self.position_raw[w] + 0x80000000) % 0x100000000 - 0x80000000
-                self.position_raw[w] = raw
-                self._q[w] = self._pos_sum[w] * self._pos_k[w]
-        except ValueError:
-            self.link.count("bad_payload")
+    def _on_own(self, f: can.Message, fid: int, k: Any, data: bytes) -> bool:
+        if self._cyclic and k != _K_HB and k != _K_EMCY and not self._budget.admit(fid, data, f.timestamp):
+            return False  # a TPDO no SYNC of ours explains (two senders: counted, judged)
+        if k == _K_TL or k == _K_TR:
+            w = 0 if k == _K_TL else 1
+            sw, vel, tq = decode_tpdo1(data)
+            self.statusword[w] = sw
+            self.torque_actual[w] = tq
+            if self._cyclic and sw & 0x6F != 0x27:
+                self._left_enabled(w, sw)
+            if w == 0:
+                self._wl = vel * self._vel_k[0]
+            else:
+                self._wr = vel * self._vel_k[1]
+        elif k == _K_HB:
+            self._on_heartbeat(self._wheel_of[fid - 0x700], data, f.timestamp)
             return False
-        return self._try_complete(f)
+        elif k == _K_EMCY:
+            self._on_emcy(self._wheel_of[fid - 0x080], data)
+            return False
+        else:  # _K_POS
+            if len(data) != 4:
+                raise ValueError(f"TPDO2: expected 4 bytes, got {len(data)}")
+            w = self._wheel_of[fid - 0x280]
+            raw = _I32.unpack(data)[0]
+            # int32 increments wrap: the step since the last one, modulo 2^32
+            self._pos_sum[w] += (raw - self.position_raw[w] + 0x80000000) % 0x100000000 - 0x80000000
+            self.position_raw[w] = raw
+            self._q[w] = self._pos_sum[w] * self._pos_k[w]
+        return True
 
     def _unlisted(self, f: can.Message, fid: int, data: bytes) -> None:
         if fid in self._sdo_ids and not f.is_remote_frame:

@@ -133,38 +133,26 @@ class OdriveProfile(RealDriveProfile):
         send(can.Message(arbitration_id=self._torque_ids[1], is_extended_id=False, is_rx=False,
                          data=op.encode_torque(mr)))
 
-    def on_frame(self, f: can.Message) -> bool:
-        fid = f.arbitration_id
-        spec = None if (f.is_extended_id or f.is_remote_frame) else self._kind.get(fid)
-        data = f.data
-        try:
-            if spec is None:
-                if not self._off_table(f, fid, data):
-                    return False
+    def _on_own(self, f: can.Message, fid: int, spec: Any, data: bytes) -> bool:
+        kind, k = spec
+        if kind == _K_ENC:
+            if self._cyclic and not self._budget.admit(fid, data, f.timestamp):
+                return False  # more than our cycles / the axes' rate explain (two senders)
+            pos, vel = op.decode_encoder_estimates(data)
+            self.position_turns[k] = pos
+            self._q[k] = pos * self._vel_k[k]  # wheel rad (turns x 2 pi x direction / gear)
+            self._got_enc[k] = True
+            if k == 0:
+                self._wl = vel * self._vel_k[0]
             else:
-                kind, k = spec
-                if kind == _K_ENC:
-                    if self._cyclic and not self._budget.admit(fid, data, f.timestamp):
-                        return False  # more than our cycles / the axes' rate explain (two senders)
-                    pos, vel = op.decode_encoder_estimates(data)
-                    self.position_turns[k] = pos
-                    self._q[k] = pos * self._vel_k[k]  # wheel rad (turns x 2 pi x direction / gear)
-                    self._got_enc[k] = True
-                    if k == 0:
-                        self._wl = vel * self._vel_k[0]
-                    else:
-                        self._wr = vel * self._vel_k[1]
-                elif kind == _K_HB:
-                    self._on_heartbeat(k, *op.decode_heartbeat(data, self.fw), f.timestamp)
-                    return False
-                else:
-                    self.active_errors[k], self.disarm_reason[k] = op.decode_get_error(data)
-                    self._got_err[k] = True
-                    return False
-        except ValueError:
-            self.link.count("bad_payload")
-            return False
-        return self._try_complete(f)
+                self._wr = vel * self._vel_k[1]
+            return True
+        if kind == _K_HB:
+            self._on_heartbeat(k, *op.decode_heartbeat(data, self.fw), f.timestamp)
+        else:
+            self.active_errors[k], self.disarm_reason[k] = op.decode_get_error(data)
+            self._got_err[k] = True
+        return False
 
     def _unlisted(self, f: can.Message, fid: int, data: bytes) -> None:
         if fid in self._own and not f.is_extended_id:
