@@ -107,30 +107,21 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
     return set_reals((Instance *)c, "fmi2SetReal", vr, nvr, value, nvr);
 }
 
-fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Integer value[]) {
-    (void)vr; (void)value;
-    return nvr == 0 ? fmi2OK : unsupported(c, "fmi2GetInteger (wmr_plant has no Integer variables)");
-}
-fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Boolean value[]) {
-    (void)vr; (void)value;
-    return nvr == 0 ? fmi2OK : unsupported(c, "fmi2GetBoolean (wmr_plant has no Boolean variables)");
-}
-fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2String value[]) {
-    (void)vr; (void)value;
-    return nvr == 0 ? fmi2OK : unsupported(c, "fmi2GetString (wmr_plant has no String variables)");
-}
-fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer value[]) {
-    (void)vr; (void)value;
-    return nvr == 0 ? fmi2OK : unsupported(c, "fmi2SetInteger (wmr_plant has no Integer variables)");
-}
-fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Boolean value[]) {
-    (void)vr; (void)value;
-    return nvr == 0 ? fmi2OK : unsupported(c, "fmi2SetBoolean (wmr_plant has no Boolean variables)");
-}
-fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2String value[]) {
-    (void)vr; (void)value;
-    return nvr == 0 ? fmi2OK : unsupported(c, "fmi2SetString (wmr_plant has no String variables)");
-}
+/* Get and Set of each type wmr_plant has no variables of: one pair per type (nothing asked: OK) */
+#define WMR_NO_VARIABLES_OF(T)                                                                       \
+    fmi2Status fmi2Get##T(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2##T value[]) { \
+        (void)vr; (void)value;                                                                       \
+        return nvr == 0 ? fmi2OK : unsupported(c, "fmi2Get" #T " (wmr_plant has no " #T " variables)"); \
+    }                                                                                                \
+    fmi2Status fmi2Set##T(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,                \
+                          const fmi2##T value[]) {                                                   \
+        (void)vr; (void)value;                                                                       \
+        return nvr == 0 ? fmi2OK : unsupported(c, "fmi2Set" #T " (wmr_plant has no " #T " variables)"); \
+    }
+
+WMR_NO_VARIABLES_OF(Integer)
+WMR_NO_VARIABLES_OF(Boolean)
+WMR_NO_VARIABLES_OF(String)
 
 fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *s) { (void)s; return unsupported(c, "fmi2GetFMUstate"); }
 fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate s) { (void)s; return unsupported(c, "fmi2SetFMUstate"); }

@@ -147,60 +147,30 @@ fmi3Status fmi3EnterEventMode(fmi3Instance instance) {
     return unsupported(instance, "fmi3EnterEventMode");
 }
 
-fmi3Status fmi3GetFloat32(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, fmi3Float32 values[], size_t nValues) {
-    (void)valueReferences; (void)nValueReferences; (void)values; (void)nValues;
-    return unsupported(instance, "fmi3GetFloat32");
-}
+/* Get and Set of each type wmr_plant has no variables of: one pair per type, same refusal */
+#define WMR_NO_VARIABLES_OF(T)                                                                       \
+    fmi3Status fmi3Get##T(fmi3Instance instance, const fmi3ValueReference valueReferences[],         \
+                          size_t nValueReferences, fmi3##T values[], size_t nValues) {               \
+        (void)valueReferences; (void)nValueReferences; (void)values; (void)nValues;                  \
+        return unsupported(instance, "fmi3Get" #T);                                                  \
+    }                                                                                                \
+    fmi3Status fmi3Set##T(fmi3Instance instance, const fmi3ValueReference valueReferences[],         \
+                          size_t nValueReferences, const fmi3##T values[], size_t nValues) {         \
+        (void)valueReferences; (void)nValueReferences; (void)values; (void)nValues;                  \
+        return unsupported(instance, "fmi3Set" #T);                                                  \
+    }
 
-fmi3Status fmi3GetInt8(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, fmi3Int8 values[], size_t nValues) {
-    (void)valueReferences; (void)nValueReferences; (void)values; (void)nValues;
-    return unsupported(instance, "fmi3GetInt8");
-}
-
-fmi3Status fmi3GetUInt8(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, fmi3UInt8 values[], size_t nValues) {
-    (void)valueReferences; (void)nValueReferences; (void)values; (void)nValues;
-    return unsupported(instance, "fmi3GetUInt8");
-}
-
-fmi3Status fmi3GetInt16(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, fmi3Int16 values[], size_t nValues) {
-    (void)valueReferences; (void)nValueReferences; (void)values; (void)nValues;
-    return unsupported(instance, "fmi3GetInt16");
-}
-
-fmi3Status fmi3GetUInt16(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, fmi3UInt16 values[], size_t nValues) {
-    (void)valueReferences; (void)nValueReferences; (void)values; (void)nValues;
-    return unsupported(instance, "fmi3GetUInt16");
-}
-
-fmi3Status fmi3GetInt32(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, fmi3Int32 values[], size_t nValues) {
-    (void)valueReferences; (void)nValueReferences; (void)values; (void)nValues;
-    return unsupported(instance, "fmi3GetInt32");
-}
-
-fmi3Status fmi3GetUInt32(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, fmi3UInt32 values[], size_t nValues) {
-    (void)valueReferences; (void)nValueReferences; (void)values; (void)nValues;
-    return unsupported(instance, "fmi3GetUInt32");
-}
-
-fmi3Status fmi3GetInt64(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, fmi3Int64 values[], size_t nValues) {
-    (void)valueReferences; (void)nValueReferences; (void)values; (void)nValues;
-    return unsupported(instance, "fmi3GetInt64");
-}
-
-fmi3Status fmi3GetUInt64(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, fmi3UInt64 values[], size_t nValues) {
-    (void)valueReferences; (void)nValueReferences; (void)values; (void)nValues;
-    return unsupported(instance, "fmi3GetUInt64");
-}
-
-fmi3Status fmi3GetBoolean(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, fmi3Boolean values[], size_t nValues) {
-    (void)valueReferences; (void)nValueReferences; (void)values; (void)nValues;
-    return unsupported(instance, "fmi3GetBoolean");
-}
-
-fmi3Status fmi3GetString(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, fmi3String values[], size_t nValues) {
-    (void)valueReferences; (void)nValueReferences; (void)values; (void)nValues;
-    return unsupported(instance, "fmi3GetString");
-}
+WMR_NO_VARIABLES_OF(Float32)
+WMR_NO_VARIABLES_OF(Int8)
+WMR_NO_VARIABLES_OF(UInt8)
+WMR_NO_VARIABLES_OF(Int16)
+WMR_NO_VARIABLES_OF(UInt16)
+WMR_NO_VARIABLES_OF(Int32)
+WMR_NO_VARIABLES_OF(UInt32)
+WMR_NO_VARIABLES_OF(Int64)
+WMR_NO_VARIABLES_OF(UInt64)
+WMR_NO_VARIABLES_OF(Boolean)
+WMR_NO_VARIABLES_OF(String)
 
 fmi3Status fmi3GetBinary(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, size_t valueSizes[], fmi3Binary values[], size_t nValues) {
     (void)valueReferences; (void)nValueReferences; (void)valueSizes; (void)values; (void)nValues;
@@ -210,61 +180,6 @@ fmi3Status fmi3GetBinary(fmi3Instance instance, const fmi3ValueReference valueRe
 fmi3Status fmi3GetClock(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, fmi3Clock values[]) {
     (void)valueReferences; (void)nValueReferences; (void)values;
     return unsupported(instance, "fmi3GetClock");
-}
-
-fmi3Status fmi3SetFloat32(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, const fmi3Float32 values[], size_t nValues) {
-    (void)valueReferences; (void)nValueReferences; (void)values; (void)nValues;
-    return unsupported(instance, "fmi3SetFloat32");
-}
-
-fmi3Status fmi3SetInt8(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, const fmi3Int8 values[], size_t nValues) {
-    (void)valueReferences; (void)nValueReferences; (void)values; (void)nValues;
-    return unsupported(instance, "fmi3SetInt8");
-}
-
-fmi3Status fmi3SetUInt8(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, const fmi3UInt8 values[], size_t nValues) {
-    (void)valueReferences; (void)nValueReferences; (void)values; (void)nValues;
-    return unsupported(instance, "fmi3SetUInt8");
-}
-
-fmi3Status fmi3SetInt16(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, const fmi3Int16 values[], size_t nValues) {
-    (void)valueReferences; (void)nValueReferences; (void)values; (void)nValues;
-    return unsupported(instance, "fmi3SetInt16");
-}
-
-fmi3Status fmi3SetUInt16(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, const fmi3UInt16 values[], size_t nValues) {
-    (void)valueReferences; (void)nValueReferences; (void)values; (void)nValues;
-    return unsupported(instance, "fmi3SetUInt16");
-}
-
-fmi3Status fmi3SetInt32(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, const fmi3Int32 values[], size_t nValues) {
-    (void)valueReferences; (void)nValueReferences; (void)values; (void)nValues;
-    return unsupported(instance, "fmi3SetInt32");
-}
-
-fmi3Status fmi3SetUInt32(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, const fmi3UInt32 values[], size_t nValues) {
-    (void)valueReferences; (void)nValueReferences; (void)values; (void)nValues;
-    return unsupported(instance, "fmi3SetUInt32");
-}
-
-fmi3Status fmi3SetInt64(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, const fmi3Int64 values[], size_t nValues) {
-    (void)valueReferences; (void)nValueReferences; (void)values; (void)nValues;
-    return unsupported(instance, "fmi3SetInt64");
-}
-
-fmi3Status fmi3SetUInt64(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, const fmi3UInt64 values[], size_t nValues) {
-    (void)valueReferences; (void)nValueReferences; (void)values; (void)nValues;
-    return unsupported(instance, "fmi3SetUInt64");
-}
-
-fmi3Status fmi3SetBoolean(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, const fmi3Boolean values[], size_t nValues) {
-    (void)valueReferences; (void)nValueReferences; (void)values; (void)nValues;
-    return unsupported(instance, "fmi3SetBoolean");
-}
-
-fmi3Status fmi3SetString(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, const fmi3String values[], size_t nValues) {
-    (void)valueReferences; (void)nValueReferences; (void)values; (void)nValues;
-    return unsupported(instance, "fmi3SetString");
 }
 
 fmi3Status fmi3SetBinary(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, const size_t valueSizes[], const fmi3Binary values[], size_t nValues) {
