@@ -22,7 +22,7 @@ from wmr_hil.exceptions import ConfigError, LinkInitializationError
 from wmr_hil.seam.link import Link
 from wmr_hil.control.params import InitialState, RobotParams
 
-from .session import _endpoints, open_session, session_config
+from .session import _endpoints, close_session, open_session, session_config
 from .wire import (PROTOCOL_VERSION, SESSION_SLICE, T_CMD, T_FAULTS, T_START, T_STOP, T_SYNC,
                    Keys, MalformedPayload, decode, encode_error, encode_state, session_of)
 
@@ -167,11 +167,7 @@ class ZenohPlantNode:
     def close(self) -> None:
         with self._lock:
             self._release_plant()
-            if self.session is not None:
-                try:
-                    self.session.close()
-                finally:
-                    self.session = None
+            close_session(self)
 
     # handlers (zenoh callback threads) ----------------------------------------
     def _bad(self) -> None:

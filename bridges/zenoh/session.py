@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import socket
 from pathlib import Path
+from typing import Any
 
 import zenoh
 
@@ -92,3 +93,12 @@ def open_session(cfg: zenoh.Config, what: str) -> zenoh.Session:
     except zenoh.ZError as exc:
         raise LinkInitializationError(f"zenoh: cannot open the {what} session "
                                       f"(connect {_endpoints(cfg, 'connect')}): {exc}") from exc
+
+
+def close_session(owner: Any) -> None:
+    """Close ``owner.session`` (if it is open) and forget it, even when closing raises."""
+    if owner.session is not None:
+        try:
+            owner.session.close()
+        finally:
+            owner.session = None

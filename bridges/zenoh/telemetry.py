@@ -11,7 +11,7 @@ import zenoh
 from wmr_hil.exceptions import ConfigError
 from wmr_hil.run.mcap_record import jsonable
 
-from .session import _endpoints, free_port, loopback_endpoint, open_session
+from .session import _endpoints, close_session, free_port, loopback_endpoint, open_session
 from .session import session_config as _session_config  # the class's argument shadows the name
 from .wire import PROTOCOL_VERSION, Keys
 
@@ -73,11 +73,7 @@ class ZenohTelemetryPublisher:
         return True
 
     def close(self) -> None:
-        if self.session is not None:
-            try:
-                self.session.close()
-            finally:
-                self.session = None
+        close_session(self)
 
     def __enter__(self) -> "ZenohTelemetryPublisher":
         return self
