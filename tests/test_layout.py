@@ -146,7 +146,6 @@ def test_the_graph_helpers_find_a_loop_and_resolve_relative_imports():
     assert any(t.startswith("wmr_hil.control") for t in g["wmr_hil.run.loop"])
 
 
-@pytest.mark.xfail(strict=False, reason="issue 18: loops being broken in parallel (until 02:50 UTC)")
 def test_the_import_graph_has_no_loop():
     graph = import_graph()
     loops = _loops(graph)
@@ -163,7 +162,6 @@ def _within(name: str, packages: tuple[str, ...]) -> bool:
     return any(name == p or name.startswith(p + ".") for p in packages)
 
 
-@pytest.mark.xfail(strict=False, reason="issue 18: control.oracle -> seam.faults being cut in parallel (until 02:50 UTC)")
 def test_the_control_side_imports_no_fault_layer_bridge_run_config_cli_or_campaign():
     graph = import_graph()
     assert any(_within(m, CONTROL_SIDE) for m in graph)
@@ -227,7 +225,6 @@ def test_one_import_name_nothing_imports_or_runs_bridges_by_its_folder_name():
     assert not hits, "use wmr_hil.bridges, the one import name:\n" + "\n".join(hits)
 
 
-@pytest.mark.xfail(strict=False, reason="issue 18: long modules being split in parallel (until 02:50 UTC)")
 def test_no_module_over_400_lines():
     long = []
     for path in modules().values():
