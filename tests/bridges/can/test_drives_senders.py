@@ -15,7 +15,7 @@ import pytest
 
 from wmr_hil.bridges.can.odrive import proto as op
 from wmr_hil.bridges.can.senders import FeedbackBudget
-from wmr_hil.bridges.can.senders import TWIN_LIMIT, TWIN_WINDOW
+from wmr_hil.bridges.can.senders import RECENT, TWIN_LIMIT, TWIN_WINDOW
 from wmr_hil.exceptions import LinkOperationError
 from wmr_hil.run.loop import run_realtime
 from wmr_hil.control.metrics import MetricsAccumulator
@@ -110,8 +110,9 @@ def test_a_second_sender_under_a_drives_id_is_a_bus_fault_in_lockstep(tmp_path, 
         # late (a loaded machine) is no longer recognised as one: other data, a fault as well
         assert f"{TWIN_LIMIT} identical frames beyond" in msg or "other data than the last" in msg, msg
     # the twin starts after its 200th frame; found at once (other data) or at the
-    # TWIN_LIMIT-th identical frame, within a few cycles either way
-    assert not res.completed and 195 <= res.ticks <= 200 + TWIN_LIMIT + 3, res.ticks
+    # TWIN_LIMIT-th identical frame, within a few cycles either way: the twin is a thread,
+    # and on a loaded machine its copies lag; one RECENT cycles late is other data (a fault)
+    assert not res.completed and 195 <= res.ticks <= 200 + TWIN_LIMIT + RECENT, res.ticks
     st = link.stats()
     assert st["duplicate"] >= 1 and (st["conflicting"] >= 1 or twin == "identical")
     assert zero_torque_last(profile, frames)

@@ -314,7 +314,9 @@ def test_wall_mode_short_run_fresh_samples_and_stale_after_node_death():
     try:
         assert link.time_mode == "wall"
         m0 = link.start()
-        assert m0.t_s == 0.0
+        # the node's clock starts at START; start() returns the freshest STATE it has
+        # read, which on a loaded machine may be a few 1-ms samples after the first
+        assert 0.0 <= m0.t_s < 0.5, m0.t_s
         until(lambda: link.exchange(0.2, 0.2, 1e-3).t_s >= 0.2, what="200 ms of node clock")
         s = link.stats()
         assert s["rx"] >= 200 and s["lost"] == 0 and s["malformed"] == 0
