@@ -30,11 +30,13 @@ def test_wall_clock_run_loses_no_cycle(tmp_path, profile):
     assert st["stale"] == 0 and st["timeouts"] == 0
     assert st["lost"] == 0  # the pose counter of every cycle followed the one before
     if profile == "cia402":
-        # every SYNC the drives took was answered and its answer used (+1: the initial
-        # measurement; the counters above say no cycle between was missed); the last few
-        # SYNCs may still be queued at the drives, or their answers in flight, when the
-        # run ends and the link stops them
-        assert res.ticks - 3 <= node["syncs"] <= res.ticks
+        # every SYNC the drives took was answered and its answer used (the counters above
+        # say no cycle was missed); the last few SYNCs may still be queued at the drives, or
+        # their answers in flight, when the run ends and the link stops them; and the safe
+        # stop's frames carry SYNCs of their own after the last tick (zero torque from the
+        # fault layer's and the link's shutdown, then stop's torque 0 and power-stage off:
+        # up to 4), which drives that keep up take too (9856 of 9855 ticks seen)
+        assert res.ticks - 3 <= node["syncs"] <= res.ticks + 4
         assert node["syncs"] - 3 <= st["measurements"] - 1 <= node["syncs"]
     else:
         # every torque pair reached the axes; the axes' own cycles all arrived (counters
