@@ -44,7 +44,11 @@ def test_wall_clock_run_loses_no_cycle(tmp_path, profile):
         # fault layer's and the link's shutdown, then stop's torque 0 and power-stage off:
         # up to 4), which drives that keep up take too (9856 of 9855 ticks seen)
         assert res.ticks - 3 <= node["syncs"] <= res.ticks + 4
-        assert node["syncs"] - 3 <= st["measurements"] - 1 <= node["syncs"]
+        # answers are drained at the start of the next tick, so those to the last SYNCs are
+        # still in flight when the run ends: how many depends on how far the drive threads
+        # lag on this host (CI, loaded: 6 of 9980); a gap anywhere before the tail would
+        # break the pose counter's sequence (lost == 0 above), so only the tail is bounded
+        assert node["syncs"] - 20 <= st["measurements"] - 1 <= node["syncs"]
     else:
         # every torque pair reached the axes; the axes' own cycles all arrived (counters
         # above), but for those after the last exchange (the axes run until shut down)
