@@ -72,6 +72,7 @@ class FaultLayer(Link):
         self._last_set: dict[str, float | None] = {c: None for c in self._plant}
         # emulated mass / inertia: torque sum and difference scaled by m/(m+dm), I/(I+dI)
         self._emul_items = [(c, self._plant[c]) for c in emulated]
+        self._emul_names = frozenset(emulated)
         self._emulating = bool(emulated)
         self._k_sum = self._k_diff = 1.0
         self._act = [_Active(f, dt_s) for f in self.specs if f.category == "actuator"]
@@ -151,7 +152,11 @@ class FaultLayer(Link):
                 changed = True
         if changed:
             m, i = self.robot.mass_kg, self.robot.inertia_kgm2
-            dm, di = inj.get("delta_mass_kg", 0.0), inj.get("delta_inertia_kgm2", 0.0)
+            # only the emulated channels: a native one already reaches the plant through its
+            # input (a native mass with an emulated inertia must not scale the torque sum)
+            emul = self._emul_names
+            dm = inj["delta_mass_kg"] if "delta_mass_kg" in emul else 0.0
+            di = inj["delta_inertia_kgm2"] if "delta_inertia_kgm2" in emul else 0.0
             if not (m + dm > 0 and i + di > 0):
                 raise ConfigError(f"{'delta_mass_kg' if not m + dm > 0 else 'delta_inertia_kgm2'}: "
                                   f"m + dm = {m + dm!r} kg, I + dI = {i + di!r} kg m^2 at t = {t} s; "
