@@ -94,7 +94,28 @@ def check_spec(f: FaultSpec) -> list[str]:
                      f"not to '{f.channel}'")
     if f.end_s <= f.start_s:
         probs.append(f"{w}.end_s: must be > start_s ({f.start_s}), got {f.end_s}")
+    if f.channel in ("v_loss_frac", "omega_loss_frac"):
+        probs += _loss_fraction_problems(f)
     return probs
+
+
+def _loss_fraction_problems(f: FaultSpec) -> list[str]:
+    """A loss fraction (eq. 11: Δ = fraction x velocity) lies in [0, 1) for a step or a
+    ramp; a sinusoid's (offset ± amplitude, its sign alternating as case 2's Δv) in (-1, 1)."""
+    w = f.where
+    if f.profile == "step" and not 0.0 <= f.value < 1.0:
+        return [f"{w}.value: a loss fraction of {f.channel} must be in [0, 1), got {f.value}"]
+    if f.profile == "ramp":
+        if f.value != 0.0 and not 0.0 <= f.value < 1.0:
+            return [f"{w}.value: a loss fraction's ramp limit must be in [0, 1), got {f.value}"]
+        if f.value == 0.0 and (f.slope_per_s < 0 or (math.isfinite(f.end_s) and
+                                                     f.slope_per_s * (f.end_s - f.start_s) >= 1.0)):
+            return [f"{w}.slope_per_s: the loss fraction of {f.channel} must stay in [0, 1) over "
+                    f"[start_s, end_s), got slope {f.slope_per_s} over {f.end_s - f.start_s} s"]
+    if f.profile in ("sinusoid", "v_proportional_sinusoid") and not abs(f.offset) + abs(f.amplitude) < 1.0:
+        return [f"{w}.amplitude: a loss fraction of {f.channel} must stay in (-1, 1): "
+                f"|offset| + |amplitude| < 1, got offset {f.offset}, amplitude {f.amplitude}"]
+    return []
 
 
 class _Active:
