@@ -68,6 +68,32 @@ def test_detection_report_scores_windows_false_alarms_and_misses():
     assert rep["false_alarms_per_hour"] == pytest.approx(2 / (free / 3600))
 
 
+def test_every_alarm_is_scored_before_the_evaluation_and_in_fault_mode():
+    """Issue 24: an episode before the evaluation start is reported (not dropped), each
+    episode is listed, and the controller's fault-mode time outside every window (plus
+    clear_s) is the time in fault mode without a fault."""
+    windows = [(8.0, 12.0), (20.0, math.inf)]
+    episodes = [[0.13, 39.9, "gyro"], [3.0, 3.1, "pose"], [8.05, 12.5, "gyro"],
+                [15.0, 15.1, "pose"]]
+    modes = [[0.13, 2.5], [8.05, 14.0], [15.0, math.inf]]
+    rep = detection_report(episodes, windows, t0_s=5.0, t_end_s=30.0, modes=modes)
+    assert rep["false_alarms_before_evaluation"] == 2  # 0.13 and 3.0: counted apart
+    assert rep["false_alarms"] == 1  # 15.0, as before
+    assert [e["kind"] for e in rep["alarm_episodes"]] == [
+        "false_alarm", "false_alarm", "detection", "false_alarm"]
+    assert rep["alarm_episodes"][0]["end_s"] == 39.9 and rep["alarm_episodes_total"] == 4
+    # the faulty spans: [8, 13) and [20, inf); mode time outside them, up to t_end = 30:
+    # 2.37 s, 1 s (13..14) and 5 s (15..20)
+    expect = (2.5 - 0.13) + (14.0 - 13.0) + (20.0 - 15.0)
+    assert rep["fault_mode_without_fault_s"] == pytest.approx(expect)
+    assert [e["without_fault_s"] for e in rep["fault_mode_episodes"]] == pytest.approx(
+        [2.5 - 0.13, 1.0, 5.0])
+    assert rep["fault_mode_episodes"][2]["end_s"] is None  # never released
+    # overlapping settle tails are merged, not counted twice
+    rep = detection_report([], [(1.0, 2.0), (2.5, 4.0)], 0.0, 10.0, modes=[[1.0, 6.0]])
+    assert rep["fault_mode_without_fault_s"] == pytest.approx(1.0)  # 5..6
+
+
 def test_noise_is_not_a_fault_window():
     fs = [FaultSpec("pose", "noise", 0.0, math.inf, value=0.001),
           FaultSpec("v_loss_frac", "plant", 8.0, math.inf, value=0.2),

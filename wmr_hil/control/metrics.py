@@ -51,7 +51,9 @@ class MetricsAccumulator:
         self.false_alarm_t: float | None = None
         #: threshold alarms (rising edges) before the onset, after the evaluation start
         self.false_alarms = 0
-        self._alarm = False
+        #: and before the evaluation start (scored apart: every alarm counts, issue 24)
+        self.false_alarms_early = 0
+        self._alarm = self._alarm_early = False
         self._last_t = 0.0
         self.ticks = 0
 
@@ -76,6 +78,11 @@ class MetricsAccumulator:
                     if self.false_alarm_t is None:
                         self.false_alarm_t = t
                 self._alarm = alarm
+            else:
+                alarm = abs(dv_hat) > self.thr_v or abs(dw_hat) > self.thr_w
+                if alarm and not self._alarm_early:
+                    self.false_alarms_early += 1
+                self._alarm_early = alarm
             return
         self.n_after += 1
         self.sp_after += ep2
@@ -113,6 +120,7 @@ class MetricsAccumulator:
             "detection_delay_s": (self.detect_t - self.onset) if self.detect_t is not None else None,
             "false_alarm_time_s": self.false_alarm_t,
             "false_alarms": self.false_alarms,
+            "false_alarms_before_evaluation": self.false_alarms_early,
             "false_alarms_per_hour": self._fa_rate(),
             "missed_detections": (1 if self.detect_t is None else 0) if self.onset is not None else 0,
             "rmse_dv_estimate_mps": _rms(self.s_ev, self.n_obs),

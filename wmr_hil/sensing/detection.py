@@ -25,6 +25,10 @@ An alarm is any test over its threshold; an *episode* lasts from the first alarm
 ``hold_s`` after the last one. :func:`detection_report` scores the episodes against the
 scenario's fault windows: detection time and delay, false alarms per hour (episodes
 starting outside every fault window), missed detections (windows without an episode).
+Every alarm counts (issue 24): an episode that starts before the evaluation start is a
+``false_alarms_before_evaluation``; the time the controller spends in fault mode
+outside every fault window is ``fault_mode_without_fault_s``; each episode (alarm and
+mode) is listed in the report.
 """
 
 from __future__ import annotations
@@ -158,7 +162,7 @@ class Detector:
 
     __slots__ = ("cal", "h_gyro", "h_pose", "h_fault", "run", "hold", "_pose_hits",
                  "episodes", "_open", "_last_hit", "alarm", "first_by", "counts", "peak",
-                 "n", "tail", "_tail_levels")
+                 "n", "tail", "_tail_levels", "modes", "_mode_on")
 
     #: the tail check: how often each statistic exceeds its chi^2 quantile at these alpha
     TAIL_ALPHAS = (1e-2, 1e-3, 1e-4)
@@ -186,6 +190,19 @@ class Detector:
         self._tail_levels = {k: tuple(chi2_isf(a, d) for a in self.TAIL_ALPHAS)
                              for k, d in dofs.items()}
         self.tail = {k: [0] * len(self.TAIL_ALPHAS) for k in dofs}
+        #: fault-mode episodes of the controller: [declared at, released at (inf: never)]
+        self.modes: list[list[float]] = []
+        self._mode_on = False
+
+    def note_mode(self, t: float, fault_mode: bool) -> None:
+        """The controller's mode after this tick (fault mode: compensating)."""
+        if fault_mode is self._mode_on:
+            return
+        self._mode_on = fault_mode
+        if fault_mode:
+            self.modes.append([t, _INF])
+        else:
+            self.modes[-1][1] = t
 
     def _note(self, kind: str, x: float) -> None:
         self.n[kind] += 1
@@ -260,36 +277,60 @@ def fault_windows(faults: Iterable[Any]) -> list[tuple[float, float]]:
     return [(a, b) for a, b in merged]
 
 
+#: episodes listed in a report (all are counted)
+MAX_LISTED = 200
+
+
+def _overlap(a: float, b: float, spans: list[tuple[float, float]]) -> float:
+    """Length of [a, b) inside the union of the (disjoint, sorted) ``spans``."""
+    return sum(max(0.0, min(b, hi) - max(a, lo)) for lo, hi in spans)
+
+
 def detection_report(episodes: list[list[Any]], windows: list[tuple[float, float]],
-                     t0_s: float, t_end_s: float, clear_s: float = 1.0) -> dict[str, Any]:
+                     t0_s: float, t_end_s: float, clear_s: float = 1.0,
+                     modes: list[list[float]] | None = None) -> dict[str, Any]:
     """Score alarm episodes against fault windows over ``[t0_s, t_end_s]``.
 
     An episode that starts inside a window (or within ``clear_s`` after it, while the
     estimates settle) detects that window; one that starts elsewhere after ``t0_s`` is a
-    false alarm. False alarms per hour are over the fault-free time observed."""
+    false alarm, one before ``t0_s`` a false alarm before the evaluation (scored, not
+    hidden). False alarms per hour are over the fault-free time observed. ``modes``: the
+    controller's fault-mode episodes; their time outside every window (plus ``clear_s``)
+    is the time in fault mode without a fault."""
     detect: list[float | None] = [None] * len(windows)
-    false = 0
-    for start, _end, _by in episodes:
-        if start < t0_s:
-            continue
+    false = early = 0
+    listed = []
+    for start, end, by in episodes:
         hit = False
         for i, (a, b) in enumerate(windows):
             if a <= start < min(b, t_end_s) or (b < _INF and b <= start < b + clear_s):
                 hit = True
-                if detect[i] is None and start < b:
+                if detect[i] is None and start < b and start >= t0_s:
                     detect[i] = start
                 break
         if not hit:
-            false += 1
+            if start < t0_s:
+                early += 1
+            else:
+                false += 1
+        if len(listed) < MAX_LISTED:
+            listed.append({"start_s": start, "end_s": end, "by": by,
+                           "kind": "detection" if hit else "false_alarm"})
     busy = 0.0
+    faulty = []
     for a, b in windows:
-        lo, hi = max(a, t0_s), min(b + clear_s if b < _INF else _INF, t_end_s)
+        hi_w = b + clear_s if b < _INF else _INF
+        if faulty and a <= faulty[-1][1]:
+            faulty[-1] = (faulty[-1][0], max(faulty[-1][1], hi_w))
+        else:
+            faulty.append((a, hi_w))
+        lo, hi = max(a, t0_s), min(hi_w, t_end_s)
         if hi > lo:
             busy += hi - lo
     free_h = max(0.0, t_end_s - t0_s - busy) / 3600.0
     first = detect[0] if detect else None
     onset = windows[0][0] if windows else None
-    return {
+    out = {
         "fault_detection_time_s": first,
         "detection_delay_s": (first - onset) if first is not None else None,
         "detections": [{"onset_s": a, "detected_s": d,
@@ -297,6 +338,21 @@ def detection_report(episodes: list[list[Any]], windows: list[tuple[float, float
                        for (a, _b), d in zip(windows, detect)],
         "missed_detections": sum(1 for d in detect if d is None),
         "false_alarms": false,
+        "false_alarms_before_evaluation": early,
         "fault_free_hours": free_h,
         "false_alarms_per_hour": (false / free_h) if free_h > 0 else None,
+        "alarm_episodes": listed,
+        "alarm_episodes_total": len(episodes),
     }
+    if modes is not None:
+        spans = []
+        idle = 0.0
+        for a, b in modes:
+            b_end = min(b, t_end_s)
+            wrong = (b_end - a) - _overlap(a, b_end, faulty)
+            idle += max(0.0, wrong)
+            spans.append({"start_s": a, "end_s": b if b < _INF else None,
+                          "without_fault_s": max(0.0, wrong)})
+        out["fault_mode_episodes"] = spans
+        out["fault_mode_without_fault_s"] = idle
+    return out

@@ -139,6 +139,7 @@ class FusedController(Controller):
                         est.clear_fault()
                 else:
                     self._calm_since = None
+            det.note_mode(t, est.fault_mode)
             if self.spec.gated and not est.fault_mode:
                 dv = dw = 0.0  # detect, then compensate
         v_cmd, w_cmd, v_cmd_d, w_cmd_d = self.outer.update(x, y, th, ref, v - dv, w - dw, c, s)
