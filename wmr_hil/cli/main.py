@@ -21,7 +21,8 @@ def _load(args: argparse.Namespace, scenario: str | None = None):
     from wmr_hil.config.scenario import load_scenario
     from wmr_hil.resources import resolve_scenario
     path = resolve_scenario(args.scenario if scenario is None else scenario)
-    sc = load_scenario(path, robot_path=args.robot, controllers_path=args.controllers)
+    sc = load_scenario(path, robot_path=args.robot, controllers_path=args.controllers,
+                       plant_robot_path=getattr(args, "plant_robot", None))
     if getattr(args, "sensors", None):  # --sensors PRESET replaces the scenario's sensors
         sc = sc.with_sensors(args.sensors)
     return sc
@@ -243,6 +244,9 @@ def _add_scenario_args(p: argparse.ArgumentParser, many: bool = False) -> None:
     p.add_argument("--can-log", metavar="FILE", help="--plant can: record every frame of the bus, "
                    "both ways (.blf, .asc or .log; compare writes FILE_<scenario>_<controller>.ext)")
     p.add_argument("--robot", help="robot file (default: robot.toml next to the scenarios)")
+    p.add_argument("--plant-robot", metavar="FILE", help="the robot the plant really is (a robot "
+                   "file, plus wheel_radius_left_m / _right_m): replaces the scenario's "
+                   "[plant_robot] (docs/sensing.md, mismatch)")
     p.add_argument("--sensors", choices=tuple(SENSOR_PRESETS),
                    help="replace the scenario's sensors by a preset (docs/sensing.md)")
     p.add_argument("--controllers", help="controllers file (default: controllers.toml)")

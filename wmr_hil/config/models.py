@@ -73,6 +73,31 @@ RobotModel = _schema_of(RobotParams, _RobotModel, {
     "coulomb_smoothing_radps": Pos, "motor_time_constant_s": NonNeg})
 
 
+_ROBOT_LIMITS = {
+    "mass_kg": Pos, "inertia_kgm2": Pos, "wheel_radius_m": Pos, "half_track_m": Pos,
+    "tau_max_nm": Pos, "wheel_viscous_friction_nms": NonNeg, "wheel_coulomb_friction_nm": NonNeg,
+    "coulomb_smoothing_radps": Pos, "motor_time_constant_s": NonNeg}
+
+
+class _PlantRobotModel(BaseModel):
+    """A scenario's ``[plant_robot]`` (or ``--plant-robot FILE``, the same keys at the top
+    level, so a robot file is one): the robot the plant really is, where it differs from
+    the robot file the controllers are built on (issue 24). Unset fields: the robot
+    file's. ``wheel_radius_left_m`` / ``_right_m``: each wheel's own radius (default
+    ``wheel_radius_m``); ``robot``: a robot file (relative to the scenario) to start from."""
+
+    model_config = _STRICT
+    robot: str | None = None
+    wheel_radius_left_m: Pos | None = None
+    wheel_radius_right_m: Pos | None = None
+
+
+PlantRobotModel = create_model(
+    "PlantRobotModel", __base__=_PlantRobotModel, __module__=__name__,
+    **{f.name: (_ROBOT_LIMITS.get(f.name, float) | None, None)
+       for f in dataclasses.fields(RobotParams)})
+
+
 class ControllerModel(BaseModel):
     model_config = _STRICT
     inner: Literal["pid", "ipid"]
@@ -271,6 +296,8 @@ class ScenarioModel(BaseModel):
     sensors: SensorsModel | None = None
     #: the controller-side state estimator and its detector (wmr_hil/sensing/estimator.py)
     estimator: EstimatorModel | None = None  # type: ignore[valid-type]
+    #: the robot the plant really is, where it differs from the robot file (mismatch)
+    plant_robot: PlantRobotModel | None = None  # type: ignore[valid-type]
 
 
 def _fmt_loc(loc: tuple[Any, ...]) -> str:

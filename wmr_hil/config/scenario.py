@@ -72,8 +72,10 @@ class Scenario:
 
     def __init__(self, model: ScenarioModel, path: Path, robot: RobotParams,
                  controllers: dict[str, ControllerSpec], robot_path: Path | None,
-                 controllers_path: Path | None):
+                 controllers_path: Path | None, plant_robot: Any = None):
         self.model = model
+        #: the robot the plant really is (a PlantRobot), None: the robot file's
+        self.plant_robot = plant_robot
         self.path = path
         self.name = model.name
         self.robot = robot
@@ -123,9 +125,12 @@ class Scenario:
                 f"defines: {', '.join(self.controllers)}") from None
 
     def as_dict(self) -> dict[str, Any]:
-        return {"path": str(self.path), **self.model.model_dump(),
-                "robot_params": self.robot.__dict__ if hasattr(self.robot, "__dict__") else
-                {k: getattr(self.robot, k) for k in self.robot.__slots__}}
+        out = {"path": str(self.path), **self.model.model_dump(),
+               "robot_params": self.robot.__dict__ if hasattr(self.robot, "__dict__") else
+               {k: getattr(self.robot, k) for k in self.robot.__slots__}}
+        if self.plant_robot is not None:
+            out["plant_robot_params"] = self.plant_robot.as_dict(self.robot)
+        return out
 
 
 def _consistency(raw: dict[str, Any]) -> list[str]:
@@ -166,7 +171,8 @@ def _consistency(raw: dict[str, Any]) -> list[str]:
 
 
 def load_scenario(path: str | Path, robot_path: str | Path | None = None,
-                  controllers_path: str | Path | None = None) -> Scenario:
+                  controllers_path: str | Path | None = None,
+                  plant_robot_path: str | Path | None = None) -> Scenario:
     """Load a scenario and the robot and controllers files it uses.
 
     The robot and controllers files are, in order: the argument, the scenario's own
@@ -178,7 +184,28 @@ def load_scenario(path: str | Path, robot_path: str | Path | None = None,
     """
     p = Path(path)
     raw = read_toml(p, "scenario")
-    return scenario_from_data(raw, p, robot_path, controllers_path)
+    return scenario_from_data(raw, p, robot_path, controllers_path, plant_robot_path)
+
+
+def _plant_robot(table: Any, where: Path, robot: RobotParams, source: str) -> Any:
+    """A PlantRobot from a [plant_robot] table (``robot`` relative to ``where``)."""
+    from wmr_hil.seam.plant_robot import PlantRobot
+    given = table.model_dump()
+    base_file = given.pop("robot")
+    base = load_robot((where / base_file).resolve()) if base_file else None
+    return PlantRobot.of(robot, base, **given)
+
+
+def load_plant_robot(path: str | Path, robot: RobotParams) -> Any:
+    """``--plant-robot FILE``: the keys of [plant_robot] at the top level (a robot file is one)."""
+    from wmr_hil.config.models import PlantRobotModel
+    p = Path(path)
+    raw = read_toml(p, "plant robot")
+    try:
+        table = PlantRobotModel.model_validate(raw)
+    except ValidationError as exc:
+        raise ConfigError(_problems(exc), source=p.name) from None
+    return _plant_robot(table, p.parent, robot, p.name)
 
 
 def scenario_problems(raw: dict[str, Any]) -> tuple[ScenarioModel | None, list[str]]:
@@ -218,7 +245,8 @@ def scenario_problems(raw: dict[str, Any]) -> tuple[ScenarioModel | None, list[s
 
 
 def scenario_from_data(raw: dict[str, Any], path: str | Path, robot_path: str | Path | None = None,
-                       controllers_path: str | Path | None = None) -> Scenario:
+                       controllers_path: str | Path | None = None,
+                       plant_robot_path: str | Path | None = None) -> Scenario:
     """A scenario from raw data (as :func:`load_scenario` reads it from ``path``); the
     robot and controllers files are found relative to ``path`` as there."""
     p = Path(path)
@@ -243,4 +271,9 @@ def scenario_from_data(raw: dict[str, Any], path: str | Path, robot_path: str | 
     cp = pick(controllers_path, model.controllers, "controllers.toml")
     robot = load_robot(rp)
     controllers = load_controllers(cp, robot)
-    return Scenario(model, p, robot, controllers, rp, cp)
+    plant_robot = None
+    if plant_robot_path is not None:  # --plant-robot FILE: over the scenario's table
+        plant_robot = load_plant_robot(plant_robot_path, robot)
+    elif model.plant_robot is not None:
+        plant_robot = _plant_robot(model.plant_robot, p.parent, robot, p.name)
+    return Scenario(model, p, robot, controllers, rp, cp, plant_robot)

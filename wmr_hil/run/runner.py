@@ -19,7 +19,9 @@ from wmr_hil.control.metrics import MetricsAccumulator
 from wmr_hil.run.recording import FORMATS, Recorder, recording_name
 from wmr_hil.run.sensing import (DETECTION_KEYS, build_controller, check_controller, check_plant,
                           default_controllers,
-                          detection_result, estimator_meta, oracle_ratios, sensor_model)
+                          detection_result, estimator_meta, oracle_ratios, plant_robot,
+                          sensor_model)
+from wmr_hil.seam.plant_robot import WheelRadii
 from wmr_hil.run.stopping import StopSignals
 
 
@@ -91,10 +93,14 @@ def _set_up(sc: Scenario, controller: str, plant: str, plant_options: dict[str, 
                        cfg.torque_threshold_nm, cfg.hold_s, cfg.ratio, cfg.torque_rel_threshold,
                        cfg.friction_rel_threshold)
     loop_options.setdefault("isolator", iso)
-    link = link_factory(plant, robot=sc.robot, initial=sc.initial, dt_s=sc.dt_s,
+    link = link_factory(plant, robot=plant_robot(sc), initial=sc.initial, dt_s=sc.dt_s,
                         rk4_step_s=sc.rk4_step_s, **opts)
     try:  # the scenario realised on this plant (native, emulated, or refused: exit 2)
         check_plant(sc, link, plant)
+        pr = getattr(sc, "plant_robot", None)
+        scales = pr.scales(sc.robot) if pr is not None else None
+        if scales is not None:  # wheels of other radii than the model's, at the seam
+            link = WheelRadii(link, *scales)
         layer = FaultLayer(link, sc.faults, sc.dt_s, spec.model, scenario=sc.name,
                            sensors=sensor_model(sc, spec))
     except BaseException as exc:
@@ -191,5 +197,8 @@ def compare(sc: Scenario, controllers: tuple[str, ...] | None = None,
         out["observer"] = {"fault_onset_s": sc.fault_onset_s, "fault_detection_time_s": None,
                            "rmse_dv_estimate_mps": None, "rmse_domega_estimate_radps": None}
     out["sensors"] = sc.sensors.describe()
+    pr = getattr(sc, "plant_robot", None)
+    if pr is not None:
+        out["plant_robot"] = pr.as_dict(sc.robot)
     oracle_ratios(out, sc.fault_onset_s is not None)
     return out

@@ -46,13 +46,31 @@ PLANT_PHYSICS = ("wheel_viscous_friction_nms", "wheel_coulomb_friction_nm",
                  "coulomb_smoothing_radps", "motor_time_constant_s")
 
 
+def plant_robot(sc: Any) -> Any:
+    """The robot the plant is given: the scenario's [plant_robot] (its wheel radius the
+    model's: the wheels' own radii are the seam's WheelRadii), else the robot file."""
+    pr = getattr(sc, "plant_robot", None)
+    return sc.robot if pr is None else pr.robot
+
+
 def check_plant(sc: Any, link: Link, plant: str) -> None:
     """Refuse (exit 2) a robot with friction or motor lag on an FMU whose mapping does not
-    set them: that plant would silently run without (another robot than the file says)."""
+    set them: that plant would silently run without (another robot than the file says);
+    likewise a [plant_robot] field the FMU's mapping does not set."""
     params = link.parameters()
     if params is None:  # the reference plant and the bus nodes take the robot whole
         return
-    rb = sc.robot
+    rb = plant_robot(sc)
+    pr = getattr(sc, "plant_robot", None)
+    if pr is not None:
+        unset = [k for k in pr.differences(sc.robot)
+                 if not k.startswith("wheel_radius_") and k not in params.robot_fields]
+        if unset:
+            raise LinkConfigError(
+                f"plant_robot: {', '.join(f'{k} = {getattr(rb, k)!r}' for k in unset)} "
+                f"cannot be given to plant '{plant}': {params.source} maps no FMU parameter "
+                f"from {', '.join('robot.' + k for k in unset)}; map them under [parameters], "
+                "or run the mismatch on the reference plant (wheel radii work on every plant)")
     if rb.frictionless:
         return
     missing = [f for f in PLANT_PHYSICS if f not in params.robot_fields
@@ -74,7 +92,7 @@ def sensor_model(sc: Any, spec: ControllerSpec) -> SensorModel | None:
 def build_controller(sc: Any, spec: ControllerSpec, layer: Any) -> Controller:
     """The paper's controller on the measurement (ideal sensing), or the fused one on the
     estimator. Only the oracle is handed the truth, and only through the layer's handle."""
-    truth = TruthHandle(layer, sc.robot) if spec.source == "truth" else None
+    truth = TruthHandle(layer, plant_robot(sc)) if spec.source == "truth" else None
     if spec.source == "truth" and sc.sensors.ideal:
         return FusedController(spec, sc.trajectory, sc.dt_s, None, None, truth)
     if not uses_estimator(sc, spec):
@@ -105,13 +123,14 @@ def detection_result(sc: Any, ctrl: Any, res: Any) -> None:
     obs["detector"] = None
     if not detecting:
         for k in ("fault_detection_time_s", "detection_delay_s", "false_alarms_per_hour",
-                  "missed_detections"):
+                  "missed_detections", "false_alarms_before_evaluation",
+                  "fault_mode_without_fault_s"):
             obs[k] = None
         return
     det = getattr(ctrl, "detector", None)
     if det is not None:
         rep = detection_report(det.episodes, fault_windows(sc.fault_list), sc.eval_start_s,
-                               res.t_end_s)
+                               res.t_end_s, modes=det.modes)
         obs.update(rep)
         obs["detector"] = "chi2"
         obs["detected_by"] = next((e[2] for e in det.episodes
@@ -140,7 +159,8 @@ def detection_result(sc: Any, ctrl: Any, res: Any) -> None:
 
 #: per detecting controller in the ``compare`` JSON (None for the others)
 DETECTION_KEYS = ("fault_detection_time_s", "detection_delay_s", "false_alarms_per_hour",
-                  "missed_detections", "detected_as")
+                  "missed_detections", "detected_as", "false_alarms",
+                  "false_alarms_before_evaluation", "fault_mode_without_fault_s")
 
 
 def oracle_ratios(doc: dict[str, Any], after_fault: bool) -> None:
