@@ -60,6 +60,7 @@ def cmd_run(args: argparse.Namespace, stop: StopSignals) -> int:
                            record_format=args.format or "csv",
                            duration_s=args.duration, realtime=args.realtime, clock=clock,
                            watchdog_timeout_s=args.watchdog_ms / 1e3, telemetry=telemetry,
+                           max_plant_lag_s=args.max_plant_lag_ms / 1e3,
                            stop=stop)
     except WmrHilError as exc:
         res = getattr(exc, "result", None)
@@ -96,7 +97,8 @@ def cmd_run(args: argparse.Namespace, stop: StopSignals) -> int:
     if error is not None or not res.completed:
         print(f"error: run stopped at t = {res.t_end_s:.3f} s after {res.ticks} ticks: "
               f"{res.stop_reason}", file=sys.stderr)
-        return 1
+        # refused at start (a mapping the plant's motion contradicts): bad input, exit 2
+        return 2 if isinstance(error, BadInputError) and res.ticks == 0 else 1
     return 0
 
 
@@ -120,7 +122,7 @@ def cmd_compare(args: argparse.Namespace, stop: StopSignals) -> int:
         check_unique_scenarios([sc.name for sc in scenarios])
         if args.record or args.plot:  # the names recordings and figures will carry
             for sc in scenarios:
-                for n in names:
+                for n in names or default_controllers(sc):
                     recording_name(sc.name, n, args.plant)
     docs, bad, refused = [], 0, 0
     stopped = None
@@ -252,9 +254,10 @@ def _add_scenario_args(p: argparse.ArgumentParser, many: bool = False) -> None:
     p.add_argument("--controllers", help="controllers file (default: controllers.toml)")
     p.add_argument("--json", metavar="FILE", help="write the results as JSON")
     p.add_argument("--record", metavar="DIR", help="record the time series (CSV + meta JSON)")
-    p.add_argument("--format", choices=("csv", "mcap", "both"),
+    p.add_argument("--format", choices=("csv", "mcap", "both", "foxglove", "rosbag2"),
                    help="with --record: CSV (the default), MCAP (JSON channels, for Foxglove and "
-                        "PlotJuggler) or both")
+                        "PlotJuggler), both, foxglove (CSV + an MCAP of Foxglove's schemas: 3D "
+                        "robot, frames, events) or rosbag2 (CSV + a ROS 2 bag); docs/recording.md")
 
 
 def build_parser(bridges: bool = True) -> argparse.ArgumentParser:
@@ -280,6 +283,9 @@ def build_parser(bridges: bool = True) -> argparse.ArgumentParser:
     p.add_argument("--watchdog-ms", type=number(float, gt=0, le=3_600_000), metavar="MS",
                    help="with --realtime: stop when no fresh measurement arrives for this long "
                         "(default 100)")
+    p.add_argument("--max-plant-lag-ms", type=number(float, gt=0, le=3_600_000), metavar="MS",
+                   help="with --realtime: stop when the plant's time (from the drives' or the "
+                        "node's feedback) falls this far behind the wall clock (default 200)")
     p.add_argument("--telemetry", action="store_true",
                    help="publish live state on zenoh (loopback-only session; see docs/zenoh.md)")
     p.add_argument("--telemetry-every", type=number(int, ge=1, le=1_000_000), metavar="N",
