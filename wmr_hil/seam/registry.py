@@ -107,9 +107,11 @@ LINKS = Registry("link", "wmr_hil.link", {
     "fmu": "wmr_hil.bridges.fmu:FmuLink",
     "can": "wmr_hil.bridges.can:CanLink",
     "zenoh": "wmr_hil.bridges.zenoh:ZenohLink",
+    "ros2": "wmr_hil.bridges.ros2:Ros2Link",
 }, field="plant")
 
 #: Live telemetry sinks: ``--telemetry [NAME]``.
 TELEMETRY = Registry("transport", "wmr_hil.telemetry", {
     "zenoh": "wmr_hil.bridges.zenoh:ZenohTelemetryPublisher",
+    "ros2": "wmr_hil.bridges.ros2:Ros2TelemetryPublisher",
 }, field="telemetry")
