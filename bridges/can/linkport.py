@@ -136,3 +136,12 @@ class LinkPortMixin:
     @property
     def latest(self) -> Measurement | None:
         return self._latest
+
+    def plant_time_s(self) -> float | None:
+        """Wall clock: the plant's time of the latest measurement on the run's timeline (s
+        since the start), from the profile's ``plant_time_ns`` (the cycle the drives'
+        feedback answers); the loop's plant-lag supervision compares it with the wall time.
+        None where the profile cannot tell (lockstep: the plant is stepped by the loop)."""
+        f = getattr(self.profile, "plant_time_ns", None)
+        ns = f() if f is not None else None
+        return None if ns is None else (ns - self._t0_ns) * 1e-9

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import contextlib
 import importlib
+from array import array
 import threading
 import time
 from typing import Any, Callable, Iterator
@@ -27,6 +28,9 @@ from .pose import EstimatorOdometry, LocalisationClient, localisation_ids
 from .profile import DriveProfile
 from .senders import FeedbackBudget
 
+#: cycles whose send times are kept for the plant-lag supervision (older: the lag is at
+#: least the span of the ring)
+_TX_RING = 4096
 
 class RealDriveProfile(LocalisationClient, DriveProfile):
     """Base of the profiles that talk to one drive (node) per wheel. A subclass's config has
@@ -36,6 +40,9 @@ class RealDriveProfile(LocalisationClient, DriveProfile):
 
     SECTIONS = ("wheels", "pose", "sim")
     supervise_every_tick = True
+    #: on the wall clock the drives send on their own clock (ODrive), not one answer per
+    #: cycle sent: the plant's time is then when the latest complete feedback arrived
+    own_clock_feedback = False
     #: the simulated side, ``"module:Class"`` (imported when asked for), made as
     #: ``Class(plant_factory, config, interface=, channel=, bitrate=, mode=, bus=, dt_s=)``
     SIM = ""
@@ -103,6 +110,11 @@ class RealDriveProfile(LocalisationClient, DriveProfile):
         self._last_c: int | None = None
         self._expect: int | None = None
         self._tx_wall = 0.0
+        #: wall clock: the cycles answered since the cyclic start (by the pose counter where
+        #: there is one, else the completions) and the send time of each recent cycle
+        self._answered = 0
+        self._tx_ring = array("q", bytes(8 * _TX_RING))
+        self._cyclic_ns = 0
         self._last_tx_ns = 0
         self._prev_tx_ns = 0
         self._cyclic = False
@@ -229,6 +241,8 @@ class RealDriveProfile(LocalisationClient, DriveProfile):
         self._expect = None
         self._cycle = 0
         self._last_tx_ns = time.monotonic_ns()
+        self._cyclic_ns = self._tx_ring[0] = self._last_tx_ns
+        self._answered = 0
         now = time.monotonic_ns()
         self._hb_last = [now, now]
         self._hb_active = [0.0, 0.0]
@@ -284,6 +298,8 @@ class RealDriveProfile(LocalisationClient, DriveProfile):
                     self._pth = None
                     return False
                 lk.lost(step - 1)
+                self._answered += step - 1
+            self._answered += 1
             self._last_c = c
             x, y, th = pxy[0], pxy[1], pth[0]
         else:
@@ -297,6 +313,7 @@ class RealDriveProfile(LocalisationClient, DriveProfile):
                 q[0] = q[1] = None
             else:
                 x, y, th = self._odo.update(wl, wr, dt)
+            self._answered += 1
         self._wl = self._wr = self._pxy = self._pth = None
         if self._lockstep:  # the drives' active time since their heartbeats (see supervise)
             d = f.timestamp - self._last_rx_ts
@@ -315,7 +332,27 @@ class RealDriveProfile(LocalisationClient, DriveProfile):
         if self._lockstep:
             self._expect = c & 0xFF
         self._tx_wall = time.time()
-        self._prev_tx_ns, self._last_tx_ns = self._last_tx_ns, time.monotonic_ns()
+        now = time.monotonic_ns()
+        self._prev_tx_ns, self._last_tx_ns = self._last_tx_ns, now
+        self._tx_ring[c % _TX_RING] = now
+
+    def plant_time_ns(self) -> int | None:
+        """Wall clock: when (``time.monotonic_ns``) the plant was in the state of the latest
+        measurement: the send time of the cycle it answers (each answer counted, or its pose
+        counter), or, for drives on their own clock (a real plant's time is real time; what
+        can fall behind is their reports), when that feedback arrived. None in lockstep or
+        before the cyclic phase. Without a counter a lost answer counts as a late one."""
+        if self._lockstep or not self._cyclic:
+            return None
+        if self.own_clock_feedback:
+            return max(self.link.rx_monotonic_ns, self._cyclic_ns)
+        n = self._answered
+        c = self._cycle
+        if n > c:
+            n = c
+        if c - n >= _TX_RING:  # older than the ring: at least its span behind
+            n = c - _TX_RING + 1
+        return self._tx_ring[n % _TX_RING]
 
     # -- heartbeat consumer ----------------------------------------------------------------
     def _heartbeat_seen(self, k: int, frame_ts: float) -> None:

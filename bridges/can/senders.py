@@ -26,10 +26,17 @@ from :data:`TWIN_LIMIT` within :data:`TWIN_WINDOW` cycles, as for ``wmr``. The
 grants saturate at ``cap``: frames late by up to ``cap`` cycles (a stalled host or drive, a
 lost frame) are still explained; a twin that answers every stimulus drains them and is
 found within about ``cap`` cycles (lockstep: ``cap`` 2, so within the first cycles).
+
+On the wall clock a CiA 402 drive (or the thread of a simulated one on a loaded host) that
+falls behind answers the SYNCs it missed in a burst: each is still the expected node's
+answer to a SYNC this host sent, so the grants reach over :data:`LATE_HORIZON_S` of cycles
+(:func:`wall_cap`) and such a burst is lateness; how late a plant may be is the loop's
+plant-lag supervision, which stops the run naming the lag long before the horizon.
 """
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 #: identical repeats of an accepted feedback frame tolerated within TWIN_WINDOW cycles
@@ -42,6 +49,16 @@ RATE_MARGIN = 1.25
 #: a surplus equal to one of this many last explained frames of its id is a repeat (a copy
 #: may arrive after the next genuine answer)
 RECENT = 8
+#: wall clock, SYNC-driven feedback: answers late by up to this long (or by the link's
+#: response timeout, if longer) are explained; a plant lagging more is the loop's
+#: plant-lag stop (``run_loop(max_plant_lag_s=)``, default well below this) first
+LATE_HORIZON_S = 2.0
+
+
+def wall_cap(dt_s: float, response_timeout_s: float = 0.0) -> int:
+    """The grants' cap on the wall clock for SYNC-driven feedback: every cycle of the late
+    horizon, and never fewer than :data:`TWIN_WINDOW`."""
+    return max(TWIN_WINDOW, int(math.ceil(max(LATE_HORIZON_S, response_timeout_s) / dt_s)) + 1)
 
 
 class FeedbackBudget:

@@ -297,6 +297,12 @@ class ZenohLink(NodeConnection, Link):
             self._meas = state_measurement(latest) if isinstance(latest, bytes) else latest
             self.rx_monotonic_ns = time.monotonic_ns()
 
+    def plant_time_s(self) -> float | None:
+        """Wall clock: the node's plant time of the freshest STATE (s since START), for the
+        loop's plant-lag supervision (a node that overruns falls behind the wall clock)."""
+        m = self._meas
+        return m.t_s if self.time_mode == "wall" and m is not None else None
+
     def set_plant_input(self, channel: str, value: float) -> None:
         if channel not in self.plant_channels:
             super().set_plant_input(channel, value)

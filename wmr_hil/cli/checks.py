@@ -20,8 +20,8 @@ from wmr_hil.config.inputs import check_input_file, check_output_dir, check_outp
 
 #: the defaults of the flags whose explicit use is checked (None in the parser)
 RUN_DEFAULTS = {"spin_margin_us": 300.0, "watchdog_ms": 100.0, "telemetry_every": 10,
-                "robot_id": "wmr1"}
-REALTIME_ONLY = ("rt_priority", "cpu", "spin_margin_us", "watchdog_ms")
+                "robot_id": "wmr1", "max_plant_lag_ms": 200.0}
+REALTIME_ONLY = ("rt_priority", "cpu", "spin_margin_us", "watchdog_ms", "max_plant_lag_ms")
 TELEMETRY_ONLY = ("telemetry_every", "telemetry_listen", "telemetry_config", "robot_id")
 
 

@@ -11,9 +11,16 @@ clock, and reads it only through the clock it is given (:mod:`wmr_hil.run.clock`
   runs with the *measured* ``dt`` (time since the previous tick); slots whose deadline has
   wholly passed are counted as missed and skipped, never queued (no catch-up burst).
 
+Real-time supervision (wall clock): a link that tells its plant's time (``plant_time_s()``:
+the plant's time of the latest measurement, s since the start; a drive's cycle answered, a
+node's own plant time) is compared with the wall time every tick; a plant more than
+``max_plant_lag_s`` behind (a drive or node stepping slower than the clock) is a stop naming
+the lag. A host too slow for the period (more than ``max_missed_fraction`` of a second's
+deadlines missed) is a stop too. ``timing`` reports the worst lag and the real-time factor.
+
 Safe stop: the run's end, a stop signal (SIGINT/SIGTERM when ``handle_signals``), the
 watchdog (no fresh measurement within ``watchdog_timeout_s`` of wall time, or a
-non-finite measurement), a link error or any exception: each commands zero torque, shuts
+non-finite measurement), the real-time supervision, a link error or any exception: each commands zero torque, shuts
 the link down, flushes and closes the recording with the reason, and (except the normal
 end) raises, the partial :class:`RunResult` attached as ``exc.result``.
 """
@@ -106,10 +113,13 @@ def format_timing(tm: dict[str, Any]) -> str:
     def f(d):
         return "/".join("-" if d[k] is None else f"{d[k]:.1f}" for k in ("p50", "p99", "max"))
 
+    rt = tm.get("real_time_factor")
+    plant = ("" if rt is None else f", plant real-time factor {rt:.4f}, worst plant lag "
+             f"{tm['worst_plant_lag_ms']:.1f} ms")
     return (f"timing: {tm['ticks']} ticks at {1e6 / tm['period_us']:.0f} Hz, "
             f"lateness p50/p99/max {f(la)} us, compute p50/p99/max {f(co)} us, "
             f"missed {tm['missed_deadlines']} ({100 * tm['missed_rate']:.3f} %), "
-            f"longest stall {tm['longest_stall_ms']:.2f} ms")
+            f"longest stall {tm['longest_stall_ms']:.2f} ms{plant}")
 
 
 def as_fault_layer(link: Link, faults: Any, dt_s: float, robot: Any = None) -> FaultLayer:
@@ -128,15 +138,21 @@ def run_loop(link: Link, controller: Controller, faults: Any, dt_s: float,
              *, clock: Any = None, watchdog_timeout_s: float = 0.1,
              on_tick: Callable[[int, float], None] | None = None, telemetry: Any = None,
              handle_signals: bool = False, isolator: Any = None,
-             stop: StopSignals | None = None) -> RunResult:
+             stop: StopSignals | None = None, max_plant_lag_s: float | None = 0.2,
+             max_missed_fraction: float | None = 0.5) -> RunResult:
     """Run ``duration_s`` at period ``dt_s`` on ``clock`` (default: virtual).
 
     ``faults``: what the fault layer applies (see :func:`as_fault_layer`). ``stop``: the
     command's :class:`~wmr_hil.run.stopping.StopSignals` (else ``handle_signals`` installs one
     for this run). Whatever ends the run, zero torque is commanded and, with a recorder,
-    written as the recording's last row (at the time of the last measurement)."""
+    written as the recording's last row (at the time of the last measurement).
+    ``max_plant_lag_s``, ``max_missed_fraction``: the wall clock's real-time supervision
+    (module docstring); None switches either off."""
     if not (dt_s > 0 and _FINITE(dt_s)):
         raise ValueError(f"dt_s: must be a finite period > 0, got {dt_s!r}")
+    for name, v in (("max_plant_lag_s", max_plant_lag_s), ("max_missed_fraction", max_missed_fraction)):
+        if v is not None and not (v > 0 and _FINITE(v)):
+            raise ValueError(f"{name}: must be a finite number > 0 (or None: off), got {v!r}")
     if clock is None:
         clock = VirtualClock()
     wall = not clock.virtual
@@ -157,6 +173,16 @@ def run_loop(link: Link, controller: Controller, faults: Any, dt_s: float,
     lateness = array("q")
     compute = array("q")
     ticks = missed = longest_stall = 0
+    # real-time supervision (wall): the plant's time, a second's window of deadlines
+    plant_time = getattr(link, "plant_time_s", None) if wall and max_plant_lag_s is not None else None
+    max_lag = max_plant_lag_s if max_plant_lag_s is not None else math.inf
+    lag_worst = -math.inf
+    plant_t = None
+    plant_wall = 0.0
+    window = max(1, int(round(1.0 / dt_s)))
+    missed_limit = window * max_missed_fraction if max_missed_fraction is not None else math.inf
+    window_end = window
+    missed_w = 0
     t = 0.0
     completed = False
     stop_reason: str | None = None
@@ -184,9 +210,16 @@ def run_loop(link: Link, controller: Controller, faults: Any, dt_s: float,
                     if late >= period:  # whole slots passed: count them, skip them
                         skipped = min(late // period, n_slots - slot)
                         missed += skipped
+                        missed_w += skipped
                         slot += skipped
                         deadline += skipped * period
                         late -= skipped * period
+                        if missed_w > missed_limit:
+                            raise RunStopped(
+                                f"host too slow for the period: {missed_w} of the last "
+                                f"{min(slot, window)} deadlines ({1e3 * dt_s:g} ms) missed "
+                                f"(max_missed_fraction = {max_missed_fraction})",
+                                t_s=(wake - t_start) * 1e-9)
                         if slot >= n_slots:
                             break
                     t = (wake - t_start) * 1e-9
@@ -240,6 +273,22 @@ def run_loop(link: Link, controller: Controller, faults: Any, dt_s: float,
                 slot += 1
                 if wall:
                     now = clock.now_ns()
+                    if slot >= window_end:
+                        window_end = slot + window
+                        missed_w = 0
+                    if plant_time is not None and (pt := plant_time()) is not None:
+                        plant_t = pt
+                        plant_wall = (now - t_start) * 1e-9
+                        lag = plant_wall - pt
+                        if lag > lag_worst:
+                            lag_worst = lag
+                        if lag > max_lag:
+                            raise LinkTimeoutError(
+                                f"plant lag: '{link.name}' is {lag * 1e3:.1f} ms behind the wall "
+                                f"clock (plant at {pt:.3f} s at wall time {pt + lag:.3f} s, "
+                                f"max_plant_lag_s = {max_plant_lag_s} s): the plant (a drive or "
+                                f"node stepping slower than the clock) or this host does not keep "
+                                f"up; stopping the run")
                     lateness.append(late)
                     compute.append(now - wake)
                     deadline += period
@@ -261,6 +310,9 @@ def run_loop(link: Link, controller: Controller, faults: Any, dt_s: float,
             sys.setswitchinterval(switch)
             timing = (timing_stats(lateness, compute, ticks, missed, longest_stall, period)
                       if wall else None)
+            if timing is not None and plant_t is not None:
+                timing["real_time_factor"] = plant_t / plant_wall if plant_wall > 0 else None
+                timing["worst_plant_lag_ms"] = lag_worst * 1e3
             try:
                 shut = False
                 try:

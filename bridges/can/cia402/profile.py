@@ -31,7 +31,7 @@ import canopen
 from wmr_hil.exceptions import LinkInitializationError
 
 from ..realdrive import RealDriveProfile
-from ..senders import TWIN_WINDOW, FeedbackBudget
+from ..senders import FeedbackBudget, wall_cap
 from . import objects as co
 from .bringup import Cia402BringUp
 from .config import Cia402Config, load_cia402_config
@@ -108,7 +108,11 @@ class Cia402Profile(Cia402BringUp, RealDriveProfile):
         tpdos = {0x180 + n: f"TPDO1 of {self._who(k)}" for k, n in enumerate(ids)}
         if cfg.position:
             tpdos.update({0x280 + n: f"TPDO2 of {self._who(k)}" for k, n in enumerate(ids)})
-        self._budget = FeedbackBudget(link, tpdos, 2 if self._lockstep else TWIN_WINDOW,
+        # wall clock: a drive (or this host's drive thread) late by many cycles answers
+        # them in a burst; those answers are lateness, not a second sender, so the grants
+        # reach over the whole late horizon (a lag beyond it is the loop's plant-lag stop)
+        self._budget = FeedbackBudget(link, tpdos, 2 if self._lockstep else
+                                      wall_cap(link.dt_s, link.settings.response_timeout_s),
                                       "one per SYNC sent (transmission type 1)")
         self._sdo_ids = {0x580 + i for i in ids}
         self._rpdo_ids = [0x200 + i for i in ids]

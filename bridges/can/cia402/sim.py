@@ -11,7 +11,8 @@ A plant error puts the drives in Fault and sends EMCY.
 Misbehaviour for tests (``[sim] misbehave``, per wheel, ``"kind"`` or ``"kind@N"`` with N
 SYNCs after the run's start): ``stays_disabled``, ``fault`` (in Fault at boot),
 ``wrong_mode`` (0x6061 shows 9), ``no_heartbeat``, ``heartbeat_stops@N``, ``emcy@N``
-(EMCY 0x2310 and Fault).
+(EMCY 0x2310 and Fault), ``slow@N`` (each SYNC's step takes N ms: a drive slower than the
+clock, its answers late by more every cycle).
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from __future__ import annotations
 import logging
 import math
 import struct
+import time
 from typing import Any
 
 import can
@@ -262,6 +264,9 @@ class SimCia402Drives(OnBench):
                     d.fault(0x2310, 0x03)
                 elif d.kind == "heartbeat_stops":
                     d.hb_silent = True
+        for d in drives:
+            if d.kind == "slow":
+                time.sleep(d.after * 1e-3)
         tl, tr = drives[0].wheel_torque(), drives[1].wheel_torque()
         dl = drives[0]
         period = dl._od(co.INTERPOLATION_PERIOD, 1) * 10.0 ** dl._od(co.INTERPOLATION_PERIOD, 2)

@@ -72,7 +72,8 @@ class OdriveProfile(RealDriveProfile):
                for k, n in enumerate(ids)}
         if self._lockstep:  # the simulated axes answer each torque pair once
             self._budget = FeedbackBudget(link, enc, 2, "one per pair of Set_Input_Torque sent")
-        else:  # the axes' own clock
+        else:  # the axes' own clock (the plant's time: when their latest feedback came)
+            self.own_clock_feedback = True
             self._budget = FeedbackBudget(
                 link, enc, TWIN_WINDOW, f"the axes' rate (odrive.encoder_rate_ms = "
                 f"{config.encoder_rate_ms} ms, +{RATE_MARGIN - 1:.0%})", 1e3 / config.encoder_rate_ms)

@@ -14,12 +14,14 @@ enters CLOSED_LOOP_CONTROL after the plant has moved.
 
 Misbehaviour for tests (``[sim] misbehave``, per wheel, N = plant steps after the run's
 start): ``axis_error@N`` (heartbeat axis error, axis to IDLE), ``heartbeat_stops@N``,
-``no_heartbeat``, ``no_closed_loop`` (stays IDLE).
+``no_heartbeat``, ``no_closed_loop`` (stays IDLE), ``slow@N`` (each cycle's step takes N ms:
+axes slower than their clock, fewer cycles than ``encoder_rate_ms`` promises).
 """
 
 from __future__ import annotations
 
 import math
+import time
 
 import can
 
@@ -177,6 +179,9 @@ class SimOdriveAxes(OnBench):
 
     def _cyclic(self, _now: float) -> float:
         period = self.cfg.encoder_rate_ms / 1000.0
+        for a in self.axes:
+            if a.kind == "slow":  # a step that takes N ms: the axes fall behind their clock
+                time.sleep(a.after * 1e-3)
         if any(a.state == op.AXIS_CLOSED_LOOP for a in self.axes) and self.bench.m is not None:
             self._step(self.bench.step_h(period))
         return period

@@ -190,6 +190,29 @@ def test_answers_late_by_up_to_cap_cycles_are_explained():
     assert lk.failed == [] and lk.counts["duplicate"] == 0
 
 
+def test_on_the_wall_clock_a_burst_of_late_answers_is_lateness_not_a_second_sender():
+    """Issue 20: a CiA 402 drive (a simulated one's thread on a loaded host) 300 cycles
+    behind answers the SYNCs it missed in a burst, each with new data: every answer is
+    explained (the grants reach over senders.LATE_HORIZON_S); then a twin is still found."""
+    from wmr_hil.bridges.can.senders import LATE_HORIZON_S, wall_cap
+    lk = fake_link()
+    cap = wall_cap(1e-3)
+    assert cap >= LATE_HORIZON_S / 1e-3 and wall_cap(1e-3, 5.0) > 5.0 / 1e-3 >= cap
+    b = FeedbackBudget(lk, {0x181: "TPDO1 a"}, cap, "one per SYNC sent")
+    n = 0
+    for c in range(300):  # 300 SYNCs sent, no answer read
+        b.grant(float(c))
+    for c in range(300):  # the burst, each frame stamped after the last SYNC
+        assert b.admit(0x181, n.to_bytes(4, "little"), 400.0)
+        n += 1
+    assert lk.failed == [] and lk.counts["duplicate"] == 0
+    b.grant(300.0)  # caught up; then a second node answers the next SYNC with other data
+    assert b.admit(0x181, n.to_bytes(4, "little"), 400.5)
+    assert lk.failed == []
+    assert not b.admit(0x181, b"\xff\xff\xff\xff", 400.6)
+    assert len(lk.failed) == 1 and "two senders of TPDO1 a (id 0x181)" in lk.failed[0]
+
+
 def test_identical_surpluses_are_a_fault_from_twin_limit_within_the_window():
     lk = fake_link()
     b = FeedbackBudget(lk, {0x181: "TPDO1 a"}, 2, "one per SYNC sent")

@@ -5,8 +5,6 @@ from __future__ import annotations
 
 import pytest
 
-from wmr_hil.exceptions import LinkOperationError
-
 from wmr_hil.run.loop import run_realtime
 from wmr_hil.control.metrics import MetricsAccumulator
 
@@ -16,23 +14,24 @@ from test_can_link import case2_like, controller  # noqa: E402
 pytestmark = [pytest.mark.can, pytest.mark.slow]
 
 
-@pytest.mark.parametrize("profile", [
-    pytest.param("cia402", marks=pytest.mark.xfail(strict=False, raises=LinkOperationError, reason=(
-        "open defect (issue 20, wall-clock supervision): on a slow host the feedback budget "
-        "of the 10 s cia402 wall run calls a late TPDO a second sender (a false bus fault); "
-        "c7d5c7f, tried once on this machine, fails the same, so it is not from the layout work"))),
-    "odrive"])
+@pytest.mark.parametrize("profile", PROFILES)
 def test_wall_clock_run_loses_no_cycle(tmp_path, profile):
     # generous heartbeat consumer and watchdog: this machine is shared (3-6x slower, jittery)
     link = make_link(tmp_path, profile, mode="wall", sections={profile: {"heartbeat_timeout_s": 1.0}})
     met = MetricsAccumulator(1.0, 10.0, 3.0)
     # a generous watchdog: this machine is shared; freshness is checked by counters below
+    # and a generous plant-lag bound: a drive thread starved for a while answers its SYNCs
+    # late, in a burst (lateness, not a second sender: senders.wall_cap); the lag is printed.
+    # What is checked here is the counters, not the host: a loaded host that misses most
+    # deadlines for a second is not stopped (that stop: tests/run/test_plant_lag.py)
     res = run_realtime(link, controller(), case2_like(3.0), DT, 10.0, met,
-                       handle_signals=False, watchdog_timeout_s=1.0)
+                       handle_signals=False, watchdog_timeout_s=1.0, max_plant_lag_s=1.0,
+                       max_missed_fraction=None)
     st = link.stats()
     node = st["node"]
     print("timing", res.timing, "\ncan", st)
     assert res.completed and res.timing["ticks"] == res.ticks
+    assert res.timing["worst_plant_lag_ms"] <= 1e3 and res.timing["real_time_factor"] > 0.9
     assert st["bad_payload"] == st["bad_length"] == st["unknown_id"] == st["error_frames"] == 0
     assert st["stale"] == 0 and st["timeouts"] == 0
     assert st["lost"] == 0  # the pose counter of every cycle followed the one before
@@ -66,7 +65,7 @@ def test_frame_faults_on_the_wall_clock(tmp_path, profile):
               FaultSpec("bus", "delay", 0.3, 1.5, delay_s=0.002)]
     met = MetricsAccumulator(0.2, 1.5, 0.75)
     res = run_realtime(link, controller(), faults, DT, 1.5, met, handle_signals=False,
-                       watchdog_timeout_s=1.0)
+                       watchdog_timeout_s=1.0, max_plant_lag_s=1.0, max_missed_fraction=None)
     fc = res.extra["faults"]
     assert res.completed
     assert fc.get("rx_loss", 0) > 0 and fc.get("tx_loss", 0) > 0
