@@ -6,16 +6,22 @@ as a user's own plant would be:
 
 - ``test_raise``: raises a RuntimeError at its 100th exchange (a bug in a plant model);
 - ``test_segfault``: dereferences a NULL pointer at its 100th exchange, which kills the
-  worker process with SIGSEGV (a crashing FMU).
+  worker process with SIGSEGV (a crashing FMU);
+- ``test_slow``: sleeps ``SLOW_S`` in every exchange (a plant slower than its limit);
+- ``test_hang``: at its 100th exchange sleeps ``HANG_S`` without returning (a plant that
+  hangs inside its own code, where the loop cannot stop it).
 """
 
 from __future__ import annotations
 
 import ctypes
+import time
 
 from wmr_hil.seam.reference import ReferencePlantLink
 
 FAIL_AT_TICK = 100
+SLOW_S = 0.002
+HANG_S = 600.0
 
 
 class _Failing(ReferencePlantLink):
@@ -44,9 +50,26 @@ class SegfaultLink(_Failing):
         ctypes.string_at(0)  # SIGSEGV: the process dies here
 
 
+class SlowLink(ReferencePlantLink):
+    name = "test_slow"
+
+    def exchange(self, tau_left_nm, tau_right_nm, dt_s):
+        time.sleep(SLOW_S)
+        return super().exchange(tau_left_nm, tau_right_nm, dt_s)
+
+
+class HangLink(_Failing):
+    name = "test_hang"
+
+    def fail(self):
+        time.sleep(HANG_S)
+
+
 ENTRY_POINTS = """[wmr_hil.link]
 test_raise = campaign_plants:RaisingLink
 test_segfault = campaign_plants:SegfaultLink
+test_slow = campaign_plants:SlowLink
+test_hang = campaign_plants:HangLink
 """
 
 

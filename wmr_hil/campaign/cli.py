@@ -66,12 +66,14 @@ def cmd_campaign(args: argparse.Namespace) -> int:
 
     campaign = load_campaign(resolve_campaign(args.file))
     out = Path(args.out) if args.out else Path("runs") / f"campaign-{campaign.name}"
+    chosen = _choose(campaign, args.limit, args.only)
     if args.dry_run:
         n = len(campaign.variants)
         print(f"campaign {campaign.name}: valid; {n} run(s) "
-              f"({', '.join(campaign.swept) or 'nothing'} swept; {campaign.duplicates} duplicate(s) "
-              f"dropped), rows to {out}")
-        for v in campaign.variants[:DRY_RUN_SHOWN]:
+              f"({campaign.product} = {campaign.count}; {', '.join(campaign.swept) or 'nothing'} swept; "
+              f"{campaign.duplicates} duplicate(s) dropped), rows to {out}"
+              + (f"; this session: {len(chosen)} of them" if chosen is not None else ""))
+        for v in (chosen if chosen is not None else campaign.variants)[:DRY_RUN_SHOWN]:
             print(f"  {v['run_id']}  {v['scenario']} {v['controller']} {v['plant']} seed {v['seed']} "
                   + " ".join(f"{k}={val!r}" for k, val in v["overrides"].items() if k != "seed")
                   + " ".join(f" gains.{k}={val!r}" for k, val in v["gains"].items()))
@@ -81,22 +83,51 @@ def cmd_campaign(args: argparse.Namespace) -> int:
               "parameters and run once", file=sys.stderr)
     outcome = run_campaign(campaign, out, workers=args.workers, scheduler=args.scheduler,
                            resume=args.resume, fmt=args.format, progress=not args.no_progress,
-                           dashboard=not args.no_dashboard)
+                           dashboard=not args.no_dashboard, only=chosen)
     c = outcome.counts
     ran = sum(c.values())
     rate = ran / outcome.running_s * 60 if outcome.running_s > 0 else 0.0
     print(f"campaign {campaign.name}: {ran} run(s) in {outcome.elapsed_s:.1f} s ({rate:.1f} runs/min "
           f"after {outcome.cluster_start_s:.1f} s of cluster start): "
           f"{c.get('ok', 0)} ok, {c.get('stopped', 0)} stopped, {c.get('error', 0)} raised, "
-          f"{c.get('crashed', 0)} crashed; {outcome.skipped} done before; rows in {out}")
+          f"{c.get('crashed', 0)} crashed, {c.get('timeout', 0)} timed out; {outcome.skipped} done before; "
+          f"rows in {out}")
     if not outcome.complete:
-        why = "interrupted" if outcome.interrupted else "the cluster lost them"
+        why = "interrupted" if outcome.interrupted else outcome.stalled or "the cluster lost them"
         print(f"error: campaign stopped ({why}): {outcome.missing} run(s) have no row; "
               f"finished rows are kept: 'wmr-hil campaign {args.file} --out {out} --resume' runs "
               "only the missing ones", file=sys.stderr)
         return 1
+    if outcome.left:
+        print(f"{outcome.left} run(s) of the campaign not chosen this session (--limit/--only): "
+              f"'wmr-hil campaign {args.file} --out {out} --resume' runs them")
     print(f"summary: wmr-hil campaign report {out}")
     return 0
+
+
+def _choose(campaign, limit: int | None, only: list[str] | None):
+    """The variants --limit / --only choose (None: all of them)."""
+    if limit is None and not only:
+        return None
+    vs = campaign.variants
+    if only:
+        ids = {v["run_id"] for v in vs}
+        unknown = [r for r in only if r not in ids]
+        if unknown:
+            raise ConfigError(f"--only: no run of campaign {campaign.name!r} has the id "
+                              f"{', '.join(map(repr, unknown))} (ids: 'wmr-hil campaign FILE --dry-run')")
+        vs = [v for v in vs if v["run_id"] in set(only)]
+    return vs[:limit] if limit is not None else vs
+
+
+def _positive(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a whole number of runs, got {text!r}") from None
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {n}")
+    return n
 
 
 def cmd_report(args: argparse.Namespace) -> int:
@@ -130,6 +161,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--resume", action="store_true", help="run only the runs that have no row in --out")
     p.add_argument("--format", choices=("parquet", "csv"), help="rows as parquet parts or CSV "
                                                                  "(default: the campaign file's)")
+    p.add_argument("--limit", type=_positive, metavar="N",
+                   help="run only the first N runs (in the campaign's order; --resume runs the rest)")
+    p.add_argument("--only", action="append", metavar="RUN_ID",
+                   help="run only this run id (repeatable; ids as --dry-run lists them)")
     p.add_argument("--dry-run", action="store_true",
                    help="validate and list the runs (the first 10), run nothing")
     p.add_argument("--no-progress", action="store_true", help="no progress bar or lines")

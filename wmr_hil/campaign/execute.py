@@ -10,9 +10,13 @@ Failures:
   catches it in the worker); the campaign goes on;
 - a worker that dies running a variant (a segfault in an FMU, say) makes the scheduler
   retry that variant on another worker, up to ``distributed.scheduler.allowed-failures``
-  times; then dask reports ``KilledWorker`` and the row says ``crashed``. The embedded
-  cluster sends each worker one run at a time (``worker-saturation`` 1.0), so a crash
-  counts against the run that caused it and no other;
+  times; then dask reports ``KilledWorker``. Runs go in batches (:mod:`.dispatch`); a
+  batch that killed its workers is split into single runs, and the single run that kills
+  them too has the row ``crashed``: a crash counts against the run that caused it only;
+- a run over its wall-time limit stops itself (row ``timeout``); one that does not is
+  abandoned with its worker (restarted) and also has the row ``timeout``;
+- no worker, or none running a run, for ``idle_timeout_s``: the campaign ends (exit 1),
+  the finished rows kept (``--resume`` runs the rest);
 - Ctrl-C (SIGINT) or SIGTERM stops (:class:`~wmr_hil.run.stopping.StopSignals`, checked
   between rows, so a stop never lands in the middle of writing one): finished rows are
   written, unfinished runs are cancelled and have no row (``--resume`` runs them).
@@ -34,11 +38,10 @@ from wmr_hil.exceptions import WmrHilError
 from wmr_hil.run.stopping import StopSignals
 from wmr_hil.campaign.progress import Progress
 from wmr_hil.campaign.store import ResultStore
-from wmr_hil.campaign.task import STATUS_CRASHED, STATUS_ERROR, close_process_pools, failed_row, run_variant
+from wmr_hil.campaign.dispatch import Dispatcher
+from wmr_hil.campaign.task import close_process_pools
 
 PLUGIN_NAME = "wmr-hil-campaign"
-#: how often the campaign looks for finished runs and for a stop request [s]
-POLL_S = 0.05
 
 
 class CampaignError(WmrHilError):
@@ -92,10 +95,17 @@ class Outcome:
     #: starting (or connecting to) the cluster, and from the first submission to the last row [s]
     cluster_start_s: float = 0.0
     running_s: float = 0.0
+    #: why the campaign ended before every run had a row (no worker, none running), or None
+    stalled: str | None = None
+    #: tasks submitted, and batches split into single runs (a crash or a hang in them)
+    tasks: int = 0
+    split: int = 0
+    #: runs without a row that --limit/--only left for another session
+    left: int = 0
 
     @property
     def complete(self) -> bool:
-        return not self.interrupted and self.missing == 0
+        return not self.interrupted and self.stalled is None and self.missing == 0
 
 
 def _dashboard(client: Any) -> str | None:
@@ -176,18 +186,12 @@ def _check_workers(client: Any, stream: TextIO) -> None:
               + ", ".join(f"{w} {v}" for w, v in other.items()), file=stream)
 
 
-def _crash_text(exc: BaseException) -> str:
-    last = getattr(getattr(exc, "last_worker", None), "address", None)
-    tries = getattr(exc, "allowed_failures", None)
-    what = f"its worker process died {tries + 1} times running it" if tries is not None else "its worker died"
-    return f"{type(exc).__name__}: {what}" + (f" (last on {last})" if last else "")
-
-
 def run_campaign(campaign: Any, out: str | Path, *, workers: int | None = None,
                  scheduler: str | None = None, resume: bool = False, fmt: str | None = None,
                  progress: bool = True, dashboard: bool = True,
-                 stream: TextIO | None = None) -> Outcome:
-    """Run every variant of ``campaign`` that has no row in ``out`` yet."""
+                 stream: TextIO | None = None, only: list[dict[str, Any]] | None = None) -> Outcome:
+    """Run every variant of ``campaign`` (or of ``only``, a subset) that has no row in
+    ``out`` yet."""
     stream = stream if stream is not None else sys.stderr
     store = ResultStore(out, campaign, fmt, resume)
     t0 = time.monotonic()
@@ -195,23 +199,30 @@ def run_campaign(campaign: Any, out: str | Path, *, workers: int | None = None,
     with StopSignals() as stop:
         try:
             outcome = _run(campaign, store, outcome, resume, workers, scheduler, progress,
-                           dashboard, stream, stop)
+                           dashboard, stream, stop, only)
         finally:
             outcome.elapsed_s = time.monotonic() - t0
             store.close(counts=outcome.counts, interrupted=outcome.interrupted,
-                        missing=outcome.missing, skipped=outcome.skipped)
+                        stalled=outcome.stalled, missing=outcome.missing, skipped=outcome.skipped,
+                        tasks=outcome.tasks)
     return outcome
 
 
 def _run(campaign: Any, store: ResultStore, outcome: Outcome, resume: bool, workers: int | None,
          scheduler: str | None, progress: bool, dashboard: bool, stream: TextIO,
-         stop: StopSignals) -> Outcome:
+         stop: StopSignals, only: list[dict[str, Any]] | None = None) -> Outcome:
     done = store.done_ids() if resume else set()
     pending = [v for v in campaign.variants if v["run_id"] not in done]
     outcome.skipped = len(campaign.variants) - len(pending)
+    if only is not None:
+        chosen = {v["run_id"] for v in only}
+        outcome.left = sum(v["run_id"] not in chosen for v in pending)
+        pending = [v for v in pending if v["run_id"] in chosen]
     print(f"campaign {campaign.name}: {len(campaign.variants)} runs"
           + (f", {outcome.skipped} already done" if resume else "")
-          + f", {len(pending)} to run -> {store.out}", file=stream)
+          + f", {len(pending)} to run"
+          + (f" ({outcome.left} more left for later: --limit/--only)" if outcome.left else "")
+          + f" -> {store.out}", file=stream)
     if not pending:
         return outcome
     return _execute(campaign, store, pending, outcome, workers, scheduler, progress,
@@ -221,23 +232,30 @@ def _run(campaign: Any, store: ResultStore, outcome: Outcome, resume: bool, work
 def _execute(campaign: Any, store: ResultStore, pending: list[dict[str, Any]], outcome: Outcome,
              workers: int | None, scheduler: str | None, progress: bool, dashboard: bool,
              stream: TextIO, stop: StopSignals) -> Outcome:
+    c = campaign.spec.campaign
     t0 = time.monotonic()
     cluster, client = _start_cluster(campaign, workers, scheduler, dashboard, len(pending))
-    outcome.cluster_start_s = time.monotonic() - t0
     bar = None
-    remaining: dict[str, Any] = {}
+    disp = None
     try:
-        from distributed import as_completed
-        from distributed.scheduler import KilledWorker
-
-        info = client.scheduler_info()
-        outcome.workers = len(info.get("workers", {}))
+        if cluster is not None:  # every worker of the embedded cluster, joined, before counting
+            expected = len(cluster.workers)
+            try:
+                client.wait_for_workers(expected, timeout=c.worker_start_timeout_s)
+            except TimeoutError:
+                print(f"warning: {len(client.scheduler_info()['workers'])} of {expected} workers joined "
+                      f"within {c.worker_start_timeout_s:g} s; going on with those", file=stream)
+        outcome.cluster_start_s = time.monotonic() - t0
+        info = client.scheduler_info(n_workers=-1)
+        joined = set(info.get("workers", {}))
+        outcome.workers = len(joined)
         outcome.dashboard = _dashboard(client) if dashboard or scheduler else None
         where = f"the cluster at {client.scheduler.address}" if scheduler else "an embedded cluster"
-        print(f"running on {where}: {outcome.workers} worker(s)"
+        print(f"running on {where}: {outcome.workers} worker(s) joined"
               + (f"; dashboard: {outcome.dashboard}" if outcome.dashboard else ""), file=stream)
         if outcome.workers == 0:
-            print("warning: the cluster has no worker yet; the runs wait for one", file=stream)
+            print(f"warning: the cluster has no worker yet; the runs wait for one (at most "
+                  f"{c.idle_timeout_s:g} s: campaign.idle_timeout_s)", file=stream)
         else:
             _check_workers(client, stream)
         try:
@@ -246,61 +264,43 @@ def _execute(campaign: Any, store: ResultStore, pending: list[dict[str, Any]], o
             store.record_versions({"error": str(exc)})
         store.note(scheduler=client.scheduler.address, workers=outcome.workers, dashboard=outcome.dashboard)
         client.register_plugin(CampaignWorkerPlugin(ignore_sigint=scheduler is None), name=PLUGIN_NAME)
-        by_key: dict[str, dict[str, Any]] = {}
-        keys = []
-        for v in pending:
-            k = f"wmr-hil-{campaign.name}-{v['run_id']}"
-            by_key[k] = v
-            keys.append(k)
         if stop.reason is not None:  # stopped while the cluster started
             outcome.interrupted = True
             outcome.missing = len(pending)
             return outcome
         t_run = time.monotonic()
-        futures = client.map(run_variant, pending, key=keys, retries=0)
-        remaining = {f.key: f for f in futures}
-        ac = as_completed(futures, with_results=True, raise_errors=False)
-        del futures
         bar = Progress(len(pending), stream=stream, enabled=progress)
-        while not ac.is_empty():
+
+        def on_row(row: dict[str, Any]) -> None:
+            store.append(row)
+            outcome.counts[row["status"]] = outcome.counts.get(row["status"], 0) + 1
+            bar.update(row["status"])
+
+        disp = Dispatcher(client, campaign.name, pending, batch_target_s=c.batch_target_s,
+                          idle_timeout_s=c.idle_timeout_s, on_row=on_row, stream=stream, workers=joined,
+                          hard_grace_s=c.run_timeout_grace_s)
+        while not disp.done and disp.stalled is None:
             if stop.reason is not None:
                 outcome.interrupted = True
                 print(f"\n{stop.reason}: cancelling the runs not finished; the finished ones' "
                       "rows are kept", file=stream, flush=True)
                 break
-            if not ac.has_ready():
-                time.sleep(POLL_S)
-                continue
-            fut, result = next(ac)
-            v = by_key[fut.key]
-            if isinstance(result, dict):  # run_variant's row
-                row = result
-            elif isinstance(result, tuple) and len(result) == 3 and isinstance(result[1], BaseException):
-                exc = result[1]
-                row = failed_row(v, STATUS_CRASHED, _crash_text(exc)) if isinstance(exc, KilledWorker) \
-                    else failed_row(v, STATUS_ERROR, f"{type(exc).__name__}: {exc}")
-            elif fut.status in ("pending", "lost"):
-                # its result was on a worker that died before it was gathered: dask runs
-                # it again elsewhere; wait for that
-                ac.add(fut)
-                continue
-            else:  # cancelled (the cluster is gone): no row, --resume runs it
-                continue
-            remaining.pop(fut.key, None)
-            fut.release()
-            store.append(row)
-            outcome.counts[row["status"]] = outcome.counts.get(row["status"], 0) + 1
-            bar.update(row["status"])
+            disp.step()
+        if disp.stalled is not None:
+            outcome.stalled = disp.stalled
+            print(f"\nerror: {disp.stalled}: ending the campaign; the finished runs' rows are kept",
+                  file=stream, flush=True)
         outcome.running_s = time.monotonic() - t_run
-        outcome.missing = len(remaining)
+        outcome.missing = len(disp.missing())
+        outcome.tasks, outcome.split = disp.tasks, disp.split
     finally:
         # a second Ctrl-C only sets the flag again: it does not cut the clean-up short
         if bar is not None:
             bar.close(outcome)
         store.flush()
-        if remaining:
+        if disp is not None and disp.in_flight:
             try:
-                client.cancel(list(remaining.values()), force=True)
+                client.cancel([f for f, _ in disp.in_flight.values()], force=True)
             except Exception:  # noqa: BLE001 - the cluster may be gone already
                 pass
         try:

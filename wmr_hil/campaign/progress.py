@@ -9,7 +9,7 @@ from __future__ import annotations
 import time
 from typing import Any, TextIO
 
-FAILED = ("error", "crashed")
+FAILED = ("error", "crashed", "timeout")
 
 
 class Progress:

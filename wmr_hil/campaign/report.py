@@ -22,7 +22,7 @@ from wmr_hil.exceptions import ConfigError
 from wmr_hil.campaign.store import read_manifest, read_rows
 
 RMS = "rmse_position_after_fault_m"
-FAILED = ("error", "crashed")
+FAILED = ("error", "crashed", "timeout")
 #: a swept field with more distinct values than this is binned on the success map
 MAX_CATEGORIES = 12
 

@@ -31,13 +31,18 @@ def result_metrics(res: Any) -> dict[str, Any]:
     return {k: plain_value(v) for k, v in out.items()}
 
 
-def probe_metric_names(sc: Any, controller: str) -> list[str]:
-    """The metric names a run of ``sc`` with ``controller`` reports: a two-tick run on the
-    reference plant (or, where that plant refuses the scenario, the accumulators' keys)."""
+def probe_metrics(sc: Any, controller: str) -> dict[str, Any]:
+    """The metrics a run of ``sc`` with ``controller`` reports, by name, with the values of
+    a two-tick run on the reference plant (or, where that plant refuses the scenario, the
+    accumulators' initial values): their names, and the types of those not None."""
     from wmr_hil.run.runner import build_metrics, run_scenario
 
     try:
-        return list(result_metrics(run_scenario(sc, controller, "reference", duration_s=2 * sc.dt_s)))
+        return result_metrics(run_scenario(sc, controller, "reference", duration_s=2 * sc.dt_s))
     except WmrHilError:
         m = build_metrics(sc)
-        return list({**m.observer_metrics(), **m.controller_metrics()})
+        return {k: plain_value(v) for k, v in {**m.observer_metrics(), **m.controller_metrics()}.items()}
+
+
+def probe_metric_names(sc: Any, controller: str) -> list[str]:
+    return list(probe_metrics(sc, controller))

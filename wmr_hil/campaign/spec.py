@@ -48,7 +48,9 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 from wmr_hil.config.scenario import ControllerModel
 from wmr_hil.campaign.paths import parse_path
 
-_STRICT = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True, populate_by_name=True)
+#: strict: a count is a TOML integer, not a string ("3") nor a float (3.0)
+_STRICT = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True, populate_by_name=True,
+                     strict=True)
 NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$")
 #: the prefix of a target that is a field of the run's controller (controllers.toml)
 GAINS = "gains"
@@ -76,6 +78,23 @@ class CampaignSection(BaseModel):
     #: keep one plant instance per worker and reset it between runs (plants that can:
     #: the FMU link); false makes a new one for every run
     reuse_instances: bool = True
+    #: a campaign of more runs than this is refused (counted, not enumerated)
+    max_runs: Annotated[int, Field(ge=1, le=10**9)] = 100_000
+    #: a run's wall-time limit: run_timeout_factor x its scenario's duration_s +
+    #: run_timeout_margin_s; a run over it is stopped (zero torque) and its row says timeout
+    run_timeout_factor: Annotated[float, Field(gt=0, le=1e6)] = 10.0
+    run_timeout_margin_s: Annotated[float, Field(ge=0, le=86_400)] = 60.0
+    #: a task still running this long past its runs' limits did not stop itself (a hang in
+    #: a plant's own code): it is cancelled and its worker restarted [s]
+    run_timeout_grace_s: Annotated[float, Field(ge=0, le=86_400)] = 30.0
+    #: runs wait while no worker is connected, or none runs a task, at most this long [s];
+    #: then the campaign ends (exit 1, every finished row kept: --resume goes on)
+    idle_timeout_s: Annotated[float, Field(gt=0, le=86_400)] = 120.0
+    #: the embedded cluster's workers must have joined within this [s]
+    worker_start_timeout_s: Annotated[float, Field(gt=0, le=3600)] = 60.0
+    #: runs are sent in batches of about this much measured run time per task [s]
+    #: (one scheduler round trip per batch instead of per run); 0: one run per task
+    batch_target_s: Annotated[float, Field(ge=0, le=3600)] = 2.0
 
     @model_validator(mode="after")
     def _names(self) -> "CampaignSection":

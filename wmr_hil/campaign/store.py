@@ -30,11 +30,11 @@ from pathlib import Path
 from typing import Any
 
 from wmr_hil.exceptions import ConfigError
+from wmr_hil.campaign.schema import EXTRA, STATUS_COLUMNS, arrow_schema, conform, row_columns  # noqa: F401
 from wmr_hil.campaign.task import TIMING_COLUMNS
 
 MANIFEST, CAMPAIGN_COPY, VERSIONS = "campaign.json", "campaign.toml", "versions.json"
 ROWS_DIR, ROWS_CSV = "rows", "runs.csv"
-STATUS_COLUMNS = ("status", "error", "completed", "ticks", "stop_reason")
 PACKAGES = ("wmr-hil", "numpy", "pydantic", "fmpy", "matplotlib", "dask", "distributed",
             "pyarrow", "tqdm", "cloudpickle", "tornado", "msgpack", "bokeh")
 
@@ -59,12 +59,16 @@ def _write_json(path: Path, doc: Any) -> None:
     os.replace(tmp, path)
 
 
-def row_columns(campaign: Any) -> list[str]:
-    return ["run_id", *campaign.columns, *STATUS_COLUMNS, *campaign.metrics, *TIMING_COLUMNS]
-
-
-def _table(rows: list[dict[str, Any]], columns: list[str]):
+def _table(rows: list[dict[str, Any]], columns: list[str], types: dict[str, str] | None = None):
+    """A part file's table: with the declared ``types`` (every part the same schema), or,
+    for a folder begun before the schema was declared, each column's type from its values."""
     import pyarrow as pa
+
+    if types is not None:
+        schema = arrow_schema(types)
+        rows = [conform(r, types) for r in rows]
+        return pa.Table.from_arrays([pa.array([r[c] for r in rows], f.type) for c, f in zip(types, schema)],
+                                    schema=schema)
 
     cols = list(columns) + [k for r in rows for k in r if k not in columns]
     cols = list(dict.fromkeys(cols))
@@ -78,9 +82,14 @@ def _table(rows: list[dict[str, Any]], columns: list[str]):
     return pa.Table.from_arrays(arrays, names=cols)
 
 
-def _parse(text: str) -> Any:
+_CONVERT = {"int64": int, "float64": float, "bool": lambda t: t == "True", "string": str}
+
+
+def _parse(text: str, kind: str | None = None) -> Any:
     if text == "":
         return None
+    if kind is not None:
+        return _CONVERT[kind](text)
     if text in ("True", "False"):
         return text == "True"
     for conv in (int, float):
@@ -92,7 +101,8 @@ def _parse(text: str) -> Any:
 
 
 def read_rows(out: str | Path) -> list[dict[str, Any]]:
-    """Every row in a results folder, in the order written (the last row of a run id wins)."""
+    """Every row in a results folder, in the order written (the last row of a run id wins),
+    as the runs returned them (values kept in ``extra_json`` put back in their columns)."""
     out = Path(out)
     rows: list[dict[str, Any]] = []
     parts = sorted((out / ROWS_DIR).glob("part-*.parquet")) if (out / ROWS_DIR).is_dir() else []
@@ -106,13 +116,25 @@ def read_rows(out: str | Path) -> list[dict[str, Any]]:
             text = f.read()
         if not text.endswith("\n"):  # a line cut short by a hard kill is not a row
             text = text[:text.rfind("\n") + 1]
-        rows += [{k: _parse(v) for k, v in r.items()} for r in csv.DictReader(io.StringIO(text, newline=""))
+        types = _declared_types(out)
+        rows += [{k: _parse(v, types.get(k)) for k, v in r.items()}
+                 for r in csv.DictReader(io.StringIO(text, newline=""))
                  if None not in r.values() and None not in r]
     by_id: dict[str, dict[str, Any]] = {}
     for r in rows:
+        extra = r.pop(EXTRA, None)  # what did not fit the declared columns: back as it was
+        if extra:
+            r.update(json.loads(extra))
         by_id.pop(r["run_id"], None)
         by_id[r["run_id"]] = r
     return list(by_id.values())
+
+
+def _declared_types(out: Path) -> dict[str, str]:
+    try:
+        return read_manifest(out).get("types") or {}
+    except ConfigError:
+        return {}
 
 
 def read_manifest(out: str | Path) -> dict[str, Any]:
@@ -165,13 +187,16 @@ class ResultStore:
                 "name": campaign.name, "campaign_file": str(campaign.path),
                 "campaign_sha256": campaign.sha256, "base_files": campaign.base_files,
                 "format": fmt or campaign.spec.campaign.format, "runs": len(campaign.variants),
-                "columns": row_columns(campaign), "parameters": campaign.columns,
+                "columns": list(campaign.types), "types": campaign.types,
+                "parameters": campaign.columns,
                 "swept": campaign.swept, "metrics": campaign.metrics,
                 "timing_columns": list(TIMING_COLUMNS), "report": campaign.spec.report.model_dump(),
                 "created": _now(), "sessions": [],
             }
         self.format = self.manifest["format"]
         self.columns = self.manifest["columns"]
+        #: the declared column types (None: a folder begun before they were declared)
+        self.types = self.manifest.get("types")
         self.session = len(self.manifest["sessions"])
         self.manifest["sessions"].append({"started": _now(), "versions": package_versions()})
         _write_json(self.out / MANIFEST, self.manifest)
@@ -221,7 +246,7 @@ class ResultStore:
 
     def append(self, row: dict[str, Any]) -> None:
         if self._csv is not None:
-            self._csv.writerow(row)
+            self._csv.writerow(conform(row, self.types) if self.types else row)
             self._csv_file.flush()
             return
         self._buf.append(row)
@@ -238,7 +263,7 @@ class ResultStore:
         name = f"part-{self.session:03d}-{self._seq:05d}.parquet"
         self._seq += 1
         tmp = self.out / ROWS_DIR / (name + ".tmp")
-        pq.write_table(_table(rows, self.columns), tmp)
+        pq.write_table(_table(rows, self.columns, self.types), tmp)
         os.replace(tmp, self.out / ROWS_DIR / name)
 
     def close(self, **summary: Any) -> None:

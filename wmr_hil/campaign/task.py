@@ -17,12 +17,14 @@ import time
 from typing import Any
 
 from wmr_hil.campaign.results import plain_value, result_metrics
+from wmr_hil.campaign.schema import TIMING_COLUMNS
 from wmr_hil.exceptions import WmrHilError
 from wmr_hil.seam.link import Link, link_class, make_link
 
-#: columns that differ between two runs of the same variant (when, where, how long)
-TIMING_COLUMNS = ("wall_s", "link_s", "link_reused", "worker", "pid", "started_at", "finished_at")
 STATUS_OK, STATUS_STOPPED, STATUS_ERROR, STATUS_CRASHED = "ok", "stopped", "error", "crashed"
+#: the run went over its wall-time limit (``timeout_s``): stopped at zero torque, or, when it
+#: did not stop itself, abandoned with its worker (restarted)
+STATUS_TIMEOUT = "timeout"
 #: plant options that come from the scenario, not from the plant's configuration
 _PER_RUN = ("robot", "initial", "dt_s", "rk4_step_s")
 
@@ -130,9 +132,17 @@ def failed_row(v: dict[str, Any], status: str, error: str) -> dict[str, Any]:
     return row
 
 
+def run_batch(vs: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Run several variants in turn (one task, one scheduler round trip) -> their rows."""
+    return [run_variant(v) for v in vs]
+
+
 def run_variant(v: dict[str, Any], pool: LinkPool | None = None) -> dict[str, Any]:
-    """Run one variant -> its row (status ok | stopped | error; never raises for the run)."""
+    """Run one variant -> its row (status ok | stopped | error | timeout; never raises for
+    the run). ``v["timeout_s"]``: its wall-time limit; past it the loop stops the run at
+    its next tick (zero torque commanded, as for Ctrl-C) and the row says timeout."""
     from wmr_hil.run.runner import run_scenario
+    from wmr_hil.run.stopping import StopSignals
     from wmr_hil.campaign.variants import build_scenario
 
     if pool is None:
@@ -143,22 +153,36 @@ def run_variant(v: dict[str, Any], pool: LinkPool | None = None) -> dict[str, An
     row = base_row(v)
     res = None
     error = None
+    stop = StopSignals(enabled=False)  # a flag the timer sets; the loop reads it each tick
+    limit = v.get("timeout_s")
+    timer = None
+    if limit is not None:
+        def over() -> None:
+            stop.reason = f"wall-time limit: the run took more than {limit:g} s"
+        timer = threading.Timer(limit, over)
+        timer.daemon = True
+        timer.start()
     try:
         sc = build_scenario(v)
         res = run_scenario(sc, v["controller"], v["plant"], v["plant_options"],
-                           link_factory=pool.factory)
+                           link_factory=pool.factory, stop=stop)
     except Exception as exc:  # noqa: BLE001 - the row carries it; the campaign goes on
         res = getattr(exc, "result", None)
         error = f"{type(exc).__name__}: {exc}"
         # stopped: the run stopped itself safely after it ran (a link failure, a bus-off);
         # error: it raised anything else (a bug, a refusal before the first tick)
         stopped = isinstance(exc, WmrHilError) and res is not None and res.ticks > 0
+    finally:
+        if timer is not None:
+            timer.cancel()
     metrics: dict[str, Any] = result_metrics(res) if res is not None else {}
     if error is None:
         status = STATUS_OK if res.completed else STATUS_STOPPED
         error = None if res.completed else res.stop_reason
     else:
         status = STATUS_STOPPED if stopped else STATUS_ERROR
+    if stop.reason is not None and status != STATUS_OK:
+        status = STATUS_TIMEOUT
     row.update(status=status, error=error,
                completed=bool(res.completed) if res is not None else False,
                ticks=res.ticks if res is not None else None,

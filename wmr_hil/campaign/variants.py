@@ -27,6 +27,8 @@ from wmr_hil.seam.registry import LINKS
 from wmr_hil.resources import resolve_scenario
 from wmr_hil.campaign.paths import check_path, parse_path, set_path
 from wmr_hil.campaign.spec import CampaignFile, Distribution, Target, load_campaign_file
+from wmr_hil.campaign.checks import check_plant_files, check_values, count_runs
+from wmr_hil.campaign.schema import column_types
 
 #: at most this many problems are listed (a bad grid value recurs in many variants)
 MAX_PROBLEMS = 40
@@ -138,6 +140,7 @@ def _plant_options(spec: CampaignFile, base: Path, problems: list[str]) -> dict[
                     and (base / val).exists():
                 val = str((base / val).resolve())
             o[k] = val
+        problems += check_plant_files(plant, o, base)
         out[plant] = o
     return out
 
@@ -201,6 +204,10 @@ def load_campaign(path: str | Path) -> Campaign:
         if plant not in links:
             problems.append(f"campaign.plants[{j}]: unknown link {plant!r}; known links are: {', '.join(links)}")
     plant_opts = _plant_options(spec, base, problems)
+    count, product = count_runs(spec)
+    if count > c.max_runs:
+        problems.append(f"campaign: {count:,} runs ({product}) exceed campaign.max_runs = {c.max_runs:,}; "
+                        "sweep fewer values, or raise max_runs")
     if problems:
         raise ConfigError(problems, source=p.name)
 
@@ -211,6 +218,7 @@ def load_campaign(path: str | Path) -> Campaign:
         rng = np.random.default_rng(spec.sample.seed)
         sample_points = [[(targets[k], draw(d, rng)) for k, d in spec.sample.params.items()]
                          for _ in range(spec.sample.n)]
+    problems += check_values(bases, spec, targets, sample_points, apply_overrides, _key)
     fixed = [(targets[k], v) for k, v in spec.fixed.items()]
     variants: list[dict[str, Any]] = []
     seen: set[str] = set()
@@ -227,6 +235,8 @@ def load_campaign(path: str | Path) -> Campaign:
                     for g in t.gains:
                         gains[g] = _py(val)
                 seed0 = overrides.get("seed", b["data"].get("seed", 0))
+                duration = overrides.get("duration_s", b["data"].get("duration_s"))
+                timeout_s = c.run_timeout_factor * float(duration) + c.run_timeout_margin_s
                 for r in range(c.repeats):
                     ov = dict(overrides)
                     if c.repeats > 1 or "seed" in ov:
@@ -239,14 +249,13 @@ def load_campaign(path: str | Path) -> Campaign:
                                  "plant": plant, "plant_options": plant_opts.get(plant, {}),
                                  "overrides": ov, "gains": gains, "repeat": r,
                                  "robot": c.robot, "controllers_file": c.controllers_file,
-                                 "seed": ov.get("seed", seed0)}
+                                 "seed": ov.get("seed", seed0), "timeout_s": timeout_s}
                             v["run_id"] = rid = run_id(v)
                             if rid in seen:
                                 duplicates += 1
                                 continue
                             seen.add(rid)
                             variants.append(v)
-    problems += _check_variants(variants)
     metrics = _metric_names(bases, c.controllers, c.metrics, problems)
     swept = [f for k in list(spec.grid) + (list(spec.sample.params) if spec.sample else [])
              for f in targets[k].fields]
@@ -256,42 +265,18 @@ def load_campaign(path: str | Path) -> Campaign:
         v["metrics"] = metrics
         v["reuse"] = c.reuse_instances
     if problems:
-        if len(problems) > MAX_PROBLEMS:
-            problems = problems[:MAX_PROBLEMS] + [f"... and {len(problems) - MAX_PROBLEMS} more"]
-        raise ConfigError(problems, source=p.name)
+        raise ConfigError(_capped(problems), source=p.name)
     columns = ["scenario", "controller", "plant", "seed", "repeat"] + \
         [f for f in fixed_fields + swept if f != "seed"]
-    return Campaign(p, text, spec, variants, swept, columns, metrics, base_files, duplicates)
+    camp = Campaign(p, text, spec, variants, swept, columns, metrics, base_files, duplicates)
+    camp.count, camp.product = count, product
+    camp.types = column_types(camp, bases, targets)
+    return camp
 
 
-def _check_variants(variants: list[dict[str, Any]]) -> list[str]:
-    """Validate every distinct scenario and controller the variants make."""
-    problems: list[str] = []
-    done: set[str] = set()
-    for v in variants:
-        key = _json([v["scenario"], v["overrides"]])
-        if key not in done:
-            done.add(key)
-            _, probs = scenario_problems(apply_overrides(v["scenario_data"], v["overrides"]))
-            for q in probs:
-                loc = q.split(":", 1)[0]
-                named = {k: val for k, val in v["overrides"].items() if loc == k or loc.startswith(k + ".")
-                         or loc.startswith(k + "[")}
-                shown = named or v["overrides"]
-                msg = (f"scenario {v['scenario']!r} with " + ", ".join(f"{k} = {val!r}" for k, val in shown.items())
-                       + f": {q}") if shown else f"scenario {v['scenario']!r}: {q}"
-                if msg not in problems:
-                    problems.append(msg)
-        key = _json([v["scenario"], v["controller"], v["gains"]])
-        if v["gains"] and key not in done:
-            done.add(key)
-            try:
-                ControllerModel.model_validate({**v["controller_data"], **v["gains"]})
-            except Exception as exc:  # pydantic ValidationError
-                for q in _problems(exc):
-                    msg = f"controller {v['controller']!r} with gains." + q
-                    if msg not in problems:
-                        problems.append(msg)
+def _capped(problems: list[str]) -> list[str]:
+    if len(problems) > MAX_PROBLEMS:
+        return problems[:MAX_PROBLEMS] + [f"... and {len(problems) - MAX_PROBLEMS} more"]
     return problems
 
 
@@ -299,12 +284,14 @@ def _metric_names(bases: list[dict[str, Any]], controllers: list[str], wanted: l
                   problems: list[str]) -> list[str]:
     """The metric columns: the names a run really reports (a two-tick probe run of each
     base scenario and controller on the reference plant), or the chosen subset of them."""
-    from wmr_hil.campaign.results import probe_metric_names
+    from wmr_hil.campaign.results import probe_metrics
 
     known: list[str] = []
     for b in bases:
+        b["probed"] = {}
         for cname in controllers:
-            for k in probe_metric_names(b["scenario"], cname):
+            for k, val in probe_metrics(b["scenario"], cname).items():
+                b["probed"].setdefault(k, []).append(val)
                 if k not in known:
                     known.append(k)
     if wanted is None:
