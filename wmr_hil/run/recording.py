@@ -29,8 +29,15 @@ from wmr_hil.config.inputs import path_inside, safe_name
 
 #: at most this much of a run's rows is lost to a SIGKILL [s] (simulated and wall time)
 MAX_LOSS_S = 0.010
-#: recording formats (``--format``); ``both`` is csv and mcap
-FORMATS = {"csv": ("csv",), "mcap": ("mcap",), "both": ("csv", "mcap")}
+#: recording formats (``--format``); ``both`` is csv and mcap; ``foxglove`` (Foxglove's
+#: well-known schemas, :mod:`wmr_hil.run.foxglove`) and ``rosbag2`` (a ROS 2 bag,
+#: :mod:`wmr_hil.run.rosbag`) write the CSV too (what ``--plot`` and ``--report`` read)
+FORMATS = {"csv": ("csv",), "mcap": ("mcap",), "both": ("csv", "mcap"),
+           "foxglove": ("csv", "foxglove"), "rosbag2": ("csv", "rosbag2")}
+#: the sink of each format besides csv: (file name suffix, "module:class")
+SINKS = {"mcap": (".mcap", "wmr_hil.run.mcap_record:McapSink"),
+         "foxglove": (".foxglove.mcap", "wmr_hil.run.foxglove:FoxgloveSink"),
+         "rosbag2": (".rosbag2", "wmr_hil.run.rosbag:RosbagSink")}
 
 COLUMNS: tuple[str, ...] = (
     "t_s",
@@ -126,14 +133,16 @@ class Recorder:
         self.meta["status"] = "running"
         self.meta["durability"] = {"max_loss_s": max_loss_s}
         self.formats = tuple(formats)
-        bad = [f for f in self.formats if f not in ("csv", "mcap")] or ([] if self.formats else ["none"])
+        bad = [f for f in self.formats if f != "csv" and f not in SINKS] or ([] if self.formats else ["none"])
         if bad:
             from wmr_hil.exceptions import ConfigError
             raise ConfigError(f"--format: must be one of {', '.join(FORMATS)}, got {bad[0]!r}")
         self.mcap_path = path_inside(self.dir, f"{self.name}.mcap", "recording") \
             if "mcap" in self.formats else None
-        self.meta["files"] = [p.name for p in (self.csv_path, self.mcap_path) if p is not None
-                              and (p.suffix[1:] in self.formats)]
+        self.sink_paths = {f: path_inside(self.dir, self.name + SINKS[f][0], "recording")
+                           for f in self.formats if f in SINKS}
+        self.meta["files"] = ([self.csv_path.name] if "csv" in self.formats else []) + \
+            [p.name for p in self.sink_paths.values()]
         self._write_meta()
         self._sinks: list[Any] = []
         self._f = None
@@ -141,11 +150,14 @@ class Recorder:
             self._f = open(self.csv_path, "w", encoding="utf-8", newline="")
             self._f.write(",".join(COLUMNS) + "\n")
             self._f.flush()
-        if self.mcap_path is not None:
-            from wmr_hil.run.mcap_record import McapSink
+        for fmt, path in self.sink_paths.items():
+            import importlib
+            mod, cls = SINKS[fmt][1].split(":")
             try:
-                self._sinks.append(McapSink(self.mcap_path, COLUMNS, self.meta))
+                self._sinks.append(getattr(importlib.import_module(mod), cls)(path, COLUMNS, self.meta))
             except BaseException:
+                for s in self._sinks:
+                    s.close(None)
                 if self._f is not None:
                     self._f.close()
                 raise
@@ -164,6 +176,11 @@ class Recorder:
         self.final: str | None = None
         self.failure: str | None = None
         self.closed = False
+
+    def add_sink(self, sink: Any) -> None:
+        """One more writer the rows fan out to (``write``, ``flush``, ``close(result)``): the
+        live view (:mod:`wmr_hil.run.live`)."""
+        self._sinks.append(sink)
 
     def _write_meta(self) -> None:
         tmp = self.meta_path.with_suffix(".tmp")
