@@ -1,6 +1,6 @@
 """``wmr-hil validate`` on a plant mapping: the mapping checked against its FMU's model
 description (names, causality, variability, types, the platform binary, the units it
-declares) without instantiating anything."""
+declares), then against the plant's motion (the start-up probe, :mod:`.probe`)."""
 
 from __future__ import annotations
 
@@ -18,10 +18,11 @@ _WITHOUT = {"delta_mass_kg": "emulated", "delta_inertia_kgm2": "emulated",
             "v_loss_frac": "refused", "omega_loss_frac": "refused"}
 
 
-def check_mapping_file(path: str | Path) -> dict[str, Any]:
+def check_mapping_file(path: str | Path, link_cls: Any = None) -> dict[str, Any]:
     """Check a plant mapping file against its FMU; raises on the first failing stage
     (FmuMappingError / LinkConfigError: bad input). Returns ``{"kind", "lines",
-    "warnings"}``: what was checked, and advice (a scale that disagrees with a unit)."""
+    "warnings"}``: what was checked, and advice (a scale that disagrees with a unit).
+    ``link_cls`` (the fmu link class) runs the motion probe."""
     mp = load_mapping(path)
     info = inspect_fmu(mp)
     md = info.model_description
@@ -64,4 +65,11 @@ def check_mapping_file(path: str | Path) -> dict[str, Any]:
     lines.append(f"  initial state from the scenario: {', '.join(initial) or 'none'}"
                  + ("" if len(initial) == 5 else
                     " (a scenario whose initial state sets another field is refused at start)"))
-    return {"kind": "plant mapping", "lines": lines, "warnings": unit_warnings(mp, found, md)}
+    warnings = unit_warnings(mp, found, md)
+    if mp.motion_probe and link_cls is not None:  # against the plant's motion, as a run checks it
+        from .probe import PHASE_STEPS
+
+        link_cls(plant_config=path).close()  # raises FmuMappingError naming each field that disagrees
+        lines.append(f"  motion probe ({2 * PHASE_STEPS} steps of 1 ms open loop from rest at the origin, "
+                     "robot.toml): the pose, the body velocities and the commands agree")
+    return {"kind": "plant mapping", "lines": lines, "warnings": warnings}

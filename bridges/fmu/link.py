@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import ctypes
 import logging
-import math
 import shutil
 import struct
 import tempfile
@@ -16,7 +15,7 @@ from collections import deque
 from pathlib import Path
 from typing import Any, Mapping
 
-from wmr_hil.exceptions import (LinkConfigError, LinkInitializationError, LinkOperationError,
+from wmr_hil.exceptions import (LinkInitializationError, LinkOperationError,
                                 PlantError)
 from wmr_hil.seam.link import ConfigKind, Link, PlantParameters
 from wmr_hil.control.params import InitialState, RobotParams
@@ -27,7 +26,8 @@ from .check import check_mapping_file
 from .calls import _LOG_SINKS, _fmi2_callbacks, _status_name, bind_fast, bind_functions
 from .exchange import FmuExchange
 from .mapping import MEASUREMENT_SIGNALS, LinkSettings, resolve_plant_config
-from .variables import lookup_variables
+from .probe import check_initial, probe_at_start
+from .variables import lookup_variables, unit_warnings
 
 log = logging.getLogger(__package__)
 
@@ -43,8 +43,10 @@ class FmuLink(FmuExchange, Link):
     config_kinds = (ConfigKind("plant mapping", "a plant mapping ([fmu], [commands], [measurements])",
                                any_of=frozenset(("fmu", "commands", "measurements",
                                                   "plant_channels")), rank=30),)
-    #: ``wmr-hil validate`` on a plant mapping file (through the link registry)
-    check_config = staticmethod(check_mapping_file)
+    @classmethod
+    def check_config(cls, path) -> dict[str, Any]:
+        """``wmr-hil validate`` on a plant mapping file (through the link registry)."""
+        return check_mapping_file(path, cls)
 
     def __init__(self, robot: RobotParams | None = None, initial: InitialState | None = None,
                  plant_config: str | Path | Mapping[str, Any] | None = None,
@@ -66,9 +68,12 @@ class FmuLink(FmuExchange, Link):
         self._messages: deque[str] = deque(maxlen=32)
         self._t = 0.0
         self._pending: dict[str, float] = {}
+        self._probed_for: tuple[str, str] | None = None
         self.mapping = resolve_plant_config(plant_config)
         try:
             self._open()
+            if self.mapping.motion_probe:
+                self._probe()
         except BaseException:
             self._release()
             raise
@@ -92,6 +97,8 @@ class FmuLink(FmuExchange, Link):
         """Check every mapped name against the model description; build vr arrays."""
         mp = self.mapping
         found = lookup_variables(mp, md)
+        for w in unit_warnings(mp, found, md):  # as `wmr-hil validate` says them
+            log.warning("%s: %s", mp.source, w)
         cmd, meas, chan, par = found.commands, found.measurements, found.plant_channels, found.parameters
         vr_t = ctypes.c_uint
         # commands: u = scale*ours + offset
@@ -198,8 +205,18 @@ class FmuLink(FmuExchange, Link):
         """Instantiate (or reset), write parameters, initialize; return the first measurement."""
         if self._is_shutdown:
             raise LinkOperationError("fmu link: start() after shutdown()")
-        s = self._slave
         self._messages.clear()
+        if self.mapping.motion_probe and self._probed_for != (repr(self.robot), repr(self.initial)):
+            self._probe()  # a robot or initial state the probe has not seen (rearm)
+        self._instantiate()
+        self._initialize()
+        m = self._read(0.0)
+        check_initial(self, m)
+        return m
+
+    def _instantiate(self) -> None:
+        """A new instance, or the kept one reset (fmi2Reset / fmi3Reset)."""
+        s = self._slave
         try:
             if self._component is None:
                 if self.fmi_version == "2.0":
@@ -217,6 +234,14 @@ class FmuLink(FmuExchange, Link):
             raise LinkInitializationError(
                 f"{self.mapping.source}: cannot instantiate FMU '{self.fmu_file.name}': {exc}{self._fmu_says()}"
             ) from exc
+
+    def _probe(self) -> None:
+        """The mapping against the plant's motion (probe.py): a contradiction is exit 2."""
+        probe_at_start(self)
+
+    def _initialize(self) -> None:
+        """Parameters, initialization mode, zero torque and the held plant channels."""
+        s = self._slave
         self._running = False
         self._failed = False
         self._t = 0.0
@@ -249,22 +274,6 @@ class FmuLink(FmuExchange, Link):
                 f"{self.mapping.source}: initializing FMU '{self.fmu_file.name}' failed: {exc}{self._fmu_says()}"
             ) from exc
         self._running = True
-        m = self._read(0.0)
-        self._check_initial(m)
-        return m
-
-    def _check_initial(self, m: Measurement) -> None:
-        """Refuse to run from a pose the FMU was not given (an unmapped initial.* field)."""
-        ini = self.initial
-        for k in ("x_m", "y_m", "theta_rad", "v_mps", "omega_radps"):
-            want, got = getattr(ini, k), getattr(m, k)
-            err = abs(got - want)
-            if k == "theta_rad":
-                err = abs(math.remainder(got - want, 2 * math.pi))
-            if err > 1e-9 * (1.0 + abs(want)):
-                raise LinkConfigError(
-                    f"{self.mapping.source}: initial.{k} = {want!r} but FMU '{self.fmu_file.name}' starts at "
-                    f"{k} = {got!r}; map the FMU parameter that sets it to \"initial.{k}\" in [parameters]")
 
     def _set_scalar(self, vr: int, value: float, where: str, exc_type) -> None:
         arr_vr = (ctypes.c_uint * 1)(vr)

@@ -29,6 +29,7 @@ SECTION_KEYS = {
     "measurements": MEASUREMENT_SIGNALS,
     "plant_channels": PLANT_CHANNELS,
     "parameters": None,  # any FMU parameter name
+    "checks": ("motion_probe", "tolerance"),
 }
 
 
@@ -87,6 +88,10 @@ class PlantMapping:
     plant_channels: dict[str, Scaled] = field(default_factory=dict)
     parameters: dict[str, ParamValue] = field(default_factory=dict)
     base_dir: Path = field(default=Path("."))
+    #: [checks]: drive the plant open loop at start and check the mapping against its
+    #: motion (probe.py); the kinematic tolerance (relative)
+    motion_probe: bool = True
+    probe_tolerance: float = 0.02
 
     @property
     def builtin(self) -> str | None:
@@ -273,9 +278,17 @@ def load_mapping(source: str | Path | Mapping[str, Any]) -> PlantMapping:
         p = _parse_param(f"parameters.{k}", raw, problems)
         if p is not None:
             params[k] = p
+    checks = sections["checks"]
+    probe = checks.get("motion_probe", True)
+    if not isinstance(probe, bool):
+        problems.append(f"checks.motion_probe: must be true or false, got {probe!r}")
+    tol = checks.get("tolerance", 0.02)
+    if not (_num(tol) and 0 < tol < 1):
+        problems.append(f"checks.tolerance: must be a number in (0, 1), got {tol!r}")
     if problems:
         raise FmuMappingError(problems, source=name)
-    return PlantMapping(source=name, path=path, fmi_version=version,
+    return PlantMapping(motion_probe=probe, probe_tolerance=float(tol),
+                        source=name, path=path, fmi_version=version,
                         communication_step_s=float(step) if step is not None else None,
                         instance_name=inst, commands=commands, measurements=measurements,
                         plant_channels=channels, parameters=params, base_dir=base)
