@@ -7,6 +7,7 @@ checked. Every step's error names the drive, the state reached and the statuswor
 
 from __future__ import annotations
 
+import logging
 import time
 
 import canopen
@@ -14,6 +15,8 @@ import canopen
 from wmr_hil.exceptions import LinkInitializationError
 
 from . import objects as co
+
+log = logging.getLogger(__name__)
 
 
 class Cia402BringUp:
@@ -80,18 +83,41 @@ class Cia402BringUp:
         self._sdo_write(k, comm, ttype, 2)
         self._sdo_write(k, comm, cob, 1)
 
+    def emcy_text(self, k: int) -> str:
+        """The drive's EMCYs since its boot (or attach), oldest first: "EMCY 0x2310
+        (continuous over-current; ...), error register 0x03"; "no EMCY seen"."""
+        h = [(c, r) for c, r, _ in self.emcy_history[k]]
+        if not h:
+            return "no EMCY seen"
+        return ", ".join(f"EMCY 0x{c:04X} ({co.emcy_meaning(c)}), error register 0x{r:02X}" for c, r in h)
+
     def _enable(self, k: int) -> None:
-        """The 402 state machine to Operation Enabled, each transition checked."""
+        """The 402 state machine to Operation Enabled, each transition checked. A drive found
+        in Fault is reported with its EMCY history, then reset (controlword bit 7, rising
+        edge: 0x00 then 0x80) with ``cia402.fault_reset``, else refused; the message depends
+        on the drive's state only, not on which frame arrived first."""
         sw = self._sdo_read(k, co.STATUSWORD)
         st = co.state_of(sw) if self._valid(sw) else "?"
+        if st == co.FAULT_REACTION_ACTIVE:  # the drive is still reacting: wait for FAULT
+            end = time.monotonic() + self.config.state_timeout_s
+            while st == co.FAULT_REACTION_ACTIVE and time.monotonic() < end:
+                time.sleep(0.002)
+                sw = self._sdo_read(k, co.STATUSWORD)
+                st = co.state_of(sw) if self._valid(sw) else "?"
         if st in (co.FAULT, co.FAULT_REACTION_ACTIVE):
+            found = (f"{self._who(k)}: in {st} at bring-up (statusword 0x{sw:04X}, error register "
+                     f"0x{self._sdo_read(k, co.ERROR_REGISTER):02X}; {self.emcy_text(k)})")
             if not self.config.fault_reset:
                 raise LinkInitializationError(
-                    f"{self._who(k)}: in {st} at bring-up (statusword 0x{sw:04X}, error register "
-                    f"0x{self._sdo_read(k, co.ERROR_REGISTER):02X}); set cia402.fault_reset = true "
-                    f"to send fault reset (0x80)")
+                    f"{found}; not reset: set cia402.fault_reset = true to send a fault reset "
+                    f"(controlword bit 7 rising edge, 0x00 then 0x80)")
+            self.bringup_faults.append(f"{found}; fault reset sent (cia402.fault_reset = true)")
+            log.warning("%s", self.bringup_faults[-1])
             self._sdo_write(k, co.CONTROLWORD, 0x0000)
             self._step(k, co.CW_FAULT_RESET, co.SWITCH_ON_DISABLED, "fault reset (0x80)")
+        elif any(c for c, _, _ in self.emcy_history[k]):  # an EMCY, the drive not in Fault
+            self.bringup_faults.append(f"{self._who(k)}: {st} at bring-up after {self.emcy_text(k)}")
+            log.warning("%s", self.bringup_faults[-1])
         for cw, want, what in ((co.CW_SHUTDOWN, co.READY_TO_SWITCH_ON, "shutdown (0x06)"),
                                (co.CW_SWITCH_ON, co.SWITCHED_ON, "switch on (0x07)"),
                                (co.CW_ENABLE_OPERATION, co.OPERATION_ENABLED, "enable operation (0x0F)")):

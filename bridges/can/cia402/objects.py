@@ -104,11 +104,33 @@ EMCY_CLASSES = (
 )
 
 
-def emcy_meaning(code: int) -> str:
-    for mask, value, text in EMCY_CLASSES:
+#: codes CiA 402 (IEC 61800-7-201) gives a meaning of their own, beyond CiA 301's class
+EMCY_CODES = {
+    0x2310: "continuous over-current", 0x2320: "short circuit or earth leakage",
+    0x3210: "DC link over-voltage", 0x3220: "DC link under-voltage",
+    0x4210: "excess temperature, device", 0x4310: "excess temperature, drive",
+    0x7121: "motor blocked", 0x8611: "following error",
+}
+#: CiA 402's subclasses of CiA 301's "additional modules" (0x7xxx)
+EMCY_CLASSES_402 = ((0xFF00, 0x7100, "motor"), (0xFF00, 0x7200, "measurement circuit"),
+                    (0xFF00, 0x7300, "sensor"), (0xFF00, 0x7400, "computation circuit"),
+                    (0xFF00, 0x7500, "communication"), (0xFF00, 0x7600, "data storage"))
+
+
+def emcy_class(code: int) -> str:
+    """The code's class (CiA 301, with CiA 402's subclasses of 0x7xxx)."""
+    for mask, value, text in EMCY_CLASSES_402 + EMCY_CLASSES:
         if code & mask == value:
             return text
     return "unknown error code class"
+
+
+def emcy_meaning(code: int) -> str:
+    """What an EMCY code means: its own meaning where CiA 301/402 give one, then its class
+    ("continuous over-current; current, device output side")."""
+    cls = emcy_class(code)
+    own = EMCY_CODES.get(code)
+    return cls if own is None else f"{own}; {cls}"
 
 
 def decode_emcy(data: bytes) -> tuple[int, int, bytes]:

@@ -127,6 +127,10 @@ class Cia402Profile(Cia402BringUp, RealDriveProfile):
         self.torque_actual = [0, 0]
         self._hb_state: list[int | None] = [None, None]
         self._boot = [False, False]
+        #: per drive, the EMCYs seen outside the cyclic phase (code, error register, data),
+        #: reported at bring-up; what bring-up found and did, for the report and the JSON
+        self.emcy_history: list[list[tuple[int, int, bytes]]] = [[], []]
+        self.bringup_faults: list[str] = []
 
     # -- set-up ----------------------------------------------------------------------------
     def _find_drives(self, deadline: float) -> None:
@@ -162,6 +166,9 @@ class Cia402Profile(Cia402BringUp, RealDriveProfile):
     def _new_start(self) -> None:
         self._hb_state = [None, None]
         self._sync_n = 0
+        self.bringup_faults = []
+        if self.config.reset_on_start:  # a new boot: what it reports is the history now
+            self.emcy_history = [[], []]
 
     def _bring_up(self) -> tuple[float, float]:
         cfg = self.config
@@ -277,6 +284,14 @@ class Cia402Profile(Cia402BringUp, RealDriveProfile):
 
     def _on_emcy(self, w: int, data: bytes) -> None:
         code, reg, extra = co.decode_emcy(data)
+        if not self._cyclic:  # bring-up, attach: kept, and judged with the drive's state
+            h = self.emcy_history[w]
+            h.append((code, reg, extra))
+            del h[:-8]
+            if code:
+                log.warning("%s: EMCY 0x%04X (%s), error register 0x%02X, outside the run",
+                            self._who(w), code, co.emcy_meaning(code), reg)
+            return
         if code == 0x0000:
             return  # error reset / no error
         self.link.fail(f"{self._who(w)}: EMCY 0x{code:04X} ({co.emcy_meaning(code)}), error register "
@@ -333,6 +348,9 @@ class Cia402Profile(Cia402BringUp, RealDriveProfile):
                     d["error"] = str(exc)
                 st = self._hb_state[k]
                 d["nmt_state"] = co.NMT_STATES.get(st, "no heartbeat seen" if st is None else hex(st))
+                d["emcy_seen"] = self.emcy_text(k)
+                found = [n for n in self.bringup_faults if n.startswith(self._who(k) + ":")]
+                d["at_bring_up"] = "; ".join(found) or "no fault"
                 out.append(d)
         return out
 

@@ -9,7 +9,9 @@ Enabled in mode 10), then each drive sends its TPDOs and the localisation node i
 A plant error puts the drives in Fault and sends EMCY.
 
 Misbehaviour for tests (``[sim] misbehave``, per wheel, ``"kind"`` or ``"kind@N"`` with N
-SYNCs after the run's start): ``stays_disabled``, ``fault`` (in Fault at boot),
+SYNCs after the run's start): ``stays_disabled``, ``fault`` (in Fault at boot, its EMCY
+0x2310 sent after the boot-up, as a drive that latched an over-current does; a fault reset,
+controlword bit 7 rising, clears it and sends EMCY 0x0000),
 ``wrong_mode`` (0x6061 shows 9), ``no_heartbeat``, ``heartbeat_stops@N``, ``emcy@N``
 (EMCY 0x2310 and Fault), ``slow@N`` (each SYNC's step takes N ms: a drive slower than the
 clock, its answers late by more every cycle).
@@ -130,6 +132,9 @@ class SimCia402Drive(DriveOnBench):
                 self.hb_period_s = self._od(co.PRODUCER_HEARTBEAT) / 1000.0
             self.nmt = 0x7F
             self.bench.send(0x700 + self.id, b"\x00")  # boot-up
+            if self.state == co.FAULT:  # the fault it booted with, as a real drive reports it
+                self.error_register = 0x03  # generic, current
+                self.bench.send(0x80 + self.id, co.encode_emcy(0x2310, self.error_register))
         elif cmd == co.NMT_START:
             self.nmt = 0x05
             self._build_pdos()
@@ -145,9 +150,14 @@ class SimCia402Drive(DriveOnBench):
         return self.hb_period_s
 
     def on_controlword(self, cw: int) -> None:
-        self.controlword = cw
+        prev, self.controlword = self.controlword, cw
         if self.kind == "stays_disabled" and self.state == co.SWITCH_ON_DISABLED and cw & 0x80 == 0:
             return
+        if self.state == co.FAULT and cw & 0x80:
+            if prev & 0x80:  # CiA 402: fault reset is the rising edge of bit 7, not its level
+                return
+            self.error_register = 0
+            self.bench.send(0x80 + self.id, co.encode_emcy(0x0000, 0))  # error reset
         self.state = co.next_state(self.state, cw)
 
     # -- PDOs --------------------------------------------------------------------------------

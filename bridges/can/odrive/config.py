@@ -32,6 +32,9 @@ class OdriveConfig:
     #: explains are a second sender (senders.py)
     encoder_rate_ms: float = 1.0
     state_timeout_s: float = 2.0
+    #: an axis error present at bring-up (its heartbeat, before anything is sent): false
+    #: (default) refuses the run naming the error; true reports it, then sends Clear_Errors
+    clear_errors: bool = False
 
 
 def load_odrive_config(sections: dict[str, Any], base_dir: Path) -> tuple[OdriveConfig, list[str]]:

@@ -23,6 +23,7 @@ from typing import Any
 
 import can
 
+from wmr_hil.exceptions import LinkInitializationError
 
 from ..realdrive import RealDriveProfile
 from ..senders import RATE_MARGIN, TWIN_WINDOW, FeedbackBudget
@@ -66,6 +67,9 @@ class OdriveProfile(RealDriveProfile):
         self.active_errors = [0, 0]
         self.disarm_reason = [0, 0]
         self._got_err = [False, False]
+        self._hb_fresh = [False, False]
+        #: what bring-up found and did (errors at bring-up, by name), for the report
+        self.bringup_errors: list[str] = []
         self.position_turns = [0.0, 0.0]
         self._got_enc = [False, False]
         enc = {op.frame_id(n, op.GET_ENCODER_ESTIMATES): f"Get_Encoder_Estimates of {self._who(k)}"
@@ -93,10 +97,34 @@ class OdriveProfile(RealDriveProfile):
                     f"{', '.join(self._who(k) for k in range(2) if self.axis_state[k] is None)} on "
                     f"{s.interface} '{s.channel}' within {s.start_timeout_s} s (firmware {self.fw} layout)")
 
+    def _boot_errors(self) -> None:
+        """The axes' errors as they are now (a heartbeat of each after the start began),
+        reported by name before anything is sent; refused unless ``odrive.clear_errors``,
+        which then sends Clear_Errors (only then, and only to an axis with an error)."""
+        cfg = self.config
+        self._hb_fresh = [False, False]
+        self._wait(lambda: all(self._hb_fresh), cfg.state_timeout_s,
+                   lambda: "odrive: no heartbeat at bring-up from " + ", ".join(
+                       self._who(k) for k in range(2) if not self._hb_fresh[k]))
+        self.bringup_errors = []
+        for k in range(2):
+            err = self.axis_error[k]
+            if not err:
+                continue
+            st = self.axis_state[k]
+            found = (f"{self._who(k)}: axis error 0x{err:08X} ({op.error_names(err, self.fw)}) "
+                     f"latched at bring-up (axis state {op.AXIS_STATES.get(st, st)})")
+            if not cfg.clear_errors:
+                raise LinkInitializationError(f"{found}; not cleared: set odrive.clear_errors = true "
+                                              f"to send Clear_Errors")
+            self.bringup_errors.append(f"{found}; Clear_Errors sent (odrive.clear_errors = true)")
+            log.warning("%s", self.bringup_errors[-1])
+            self._send(k, op.CLEAR_ERRORS, op.clear_errors_payload(self.fw))
+
     def _bring_up(self) -> tuple[float, float]:
         cfg = self.config
+        self._boot_errors()
         for k in range(2):
-            self._send(k, op.CLEAR_ERRORS, op.clear_errors_payload(self.fw))
             self._send(k, op.SET_CONTROLLER_MODE,
                        op.encode_controller_mode(op.CONTROL_TORQUE, op.INPUT_PASSTHROUGH))
             self._send(k, op.SET_LIMITS, op.encode_pair_f32(cfg.velocity_limit_turns_s, cfg.current_limit_a))
@@ -168,6 +196,7 @@ class OdriveProfile(RealDriveProfile):
     def _on_heartbeat(self, k: int, err: int, state: int, ts: float) -> None:
         self.axis_state[k] = state
         self.axis_error[k] = err
+        self._hb_fresh[k] = True
         self._heartbeat_seen(k, ts)
         if self._cyclic:
             if err:
@@ -218,7 +247,9 @@ class OdriveProfile(RealDriveProfile):
             d = {"drive": self._who(k), "wheel": w.name, "node_id": w.node_id,
                  "firmware": self.fw, "axis_state": op.AXIS_STATES.get(st, st),
                  "axis_error": f"0x{self.axis_error[k]:08X} ({op.error_names(self.axis_error[k], self.fw)})",
-                 "heartbeat_ms": self.config.heartbeat_period_ms}
+                 "heartbeat_ms": self.config.heartbeat_period_ms,
+                 "at_bring_up": "; ".join(n for n in self.bringup_errors
+                                          if n.startswith(self._who(k) + ":")) or "no error"}
             if self.fw == "0.6":
                 d["active_errors"] = (f"0x{self.active_errors[k]:08X} "
                                       f"({op.error_names(self.active_errors[k], self.fw)})"

@@ -14,7 +14,8 @@ enters CLOSED_LOOP_CONTROL after the plant has moved.
 
 Misbehaviour for tests (``[sim] misbehave``, per wheel, N = plant steps after the run's
 start): ``axis_error@N`` (heartbeat axis error, axis to IDLE), ``heartbeat_stops@N``,
-``no_heartbeat``, ``no_closed_loop`` (stays IDLE), ``slow@N`` (each cycle's step takes N ms:
+``no_heartbeat``, ``no_closed_loop`` (stays IDLE), ``boot_error`` (an axis error latched
+from power-up, MOTOR_FAILED / DRV_FAULT, until Clear_Errors), ``slow@N`` (each cycle's step takes N ms:
 axes slower than their clock, fewer cycles than ``encoder_rate_ms`` promises).
 """
 
@@ -43,6 +44,8 @@ class SimOdriveAxis(DriveOnBench):
         self.fresh = False
         self.pos_turns = group.cfg.sim.position_start_turns  # Pos_Estimate [motor turns]
         self.hb_silent = self.kind == "no_heartbeat"
+        if self.kind == "boot_error":
+            self.error = self.disarm = op.SIM_AXIS_ERROR[self.fw]
         b = self.bench
         fid = lambda c: op.frame_id(self.id, c)  # noqa: E731
         b.handlers[fid(op.SET_INPUT_TORQUE)] = self._on_torque

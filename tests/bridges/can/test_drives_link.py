@@ -5,10 +5,12 @@ decoders, drives that misbehave, the fault layer, the pose sources."""
 from __future__ import annotations
 
 import math
+import types
 import uuid
 
 import cantools
 import canopen
+
 import pytest
 
 from wmr_hil.bridges.can.cia402.config import DEFAULT_EDS
@@ -129,9 +131,10 @@ def test_odrive_frames_decode_with_cantools(tmp_path, fw):
         seen.append((node, msg.name, msg.decode(f.data, decode_choices=True) if msg.length else {}))
     names = [(n, m) for n, m, _ in seen]
     for node in (0, 1):
-        i_clear = names.index((node, "Clear_Errors"))
+        # issue 20: no error at bring-up, nothing cleared (Clear_Errors only with an error
+        # reported and odrive.clear_errors = true: test_odrive_axis_error_at_boot_...)
+        assert (node, "Clear_Errors") not in names
         i_mode = names.index((node, "Set_Controller_Mode"))
-        assert i_clear < i_mode
         assert seen[i_mode][2] == {"Control_Mode": "TORQUE_CONTROL", "Input_Mode": "PASSTHROUGH"}
         states = [d["Axis_Requested_State"] for n, m, d in seen if n == node and m == "Set_Axis_State"]
         assert states == ["CLOSED_LOOP_CONTROL", "IDLE"]
@@ -152,7 +155,10 @@ def test_odrive_frames_decode_with_cantools(tmp_path, fw):
 @pytest.mark.parametrize("kind, match", [
     ("stays_disabled", r"cia402 drive left \(node 1\): did not reach READY TO SWITCH ON within 0.2 s "
                        r"after shutdown \(0x06\): state reached SWITCH ON DISABLED, statusword 0x0040"),
-    ("fault", r"cia402 drive left \(node 1\): in FAULT at bring-up \(statusword 0x0008.*fault_reset"),
+    ("fault", r"cia402 drive left \(node 1\): in FAULT at bring-up \(statusword 0x0008, error "
+              r"register 0x03; EMCY 0x2310 \(continuous over-current; current, device output side\), "
+              r"error register 0x03\); not reset: set cia402.fault_reset = true to send a fault reset "
+              r"\(controlword bit 7 rising edge, 0x00 then 0x80\)$"),
     ("wrong_mode", r"cia402 drive left \(node 1\): 0x6061 shows mode 9, not 10"),
     ("no_heartbeat", r"no heartbeat after 0x1017 was written from cia402 drive left \(node 1\)"),
 ])
@@ -174,6 +180,48 @@ def test_cia402_fault_reset_on_request_brings_a_faulted_drive_up(tmp_path):
     cw = [f.data[4] | f.data[5] << 8 for f in lis.drain()
           if f.arbitration_id == 0x602 and f.data[0] & 0xE0 == 0x20 and f.data[1:3] == b"\x40\x60"]
     assert cw[:2] == [0x00, 0x80] and cw[2:] == [0x06, 0x07, 0x0F]
+    # reported before it was reset, with the EMCY it booted with (the same text every run)
+    assert link.profile.bringup_faults == [
+        "cia402 drive right (node 2): in FAULT at bring-up (statusword 0x0008, error register 0x03; "
+        "EMCY 0x2310 (continuous over-current; current, device output side), error register 0x03); "
+        "fault reset sent (cia402.fault_reset = true)"]
+
+
+@pytest.mark.parametrize("fault_reset", [False, True])
+def test_cia402_drive_booting_in_fault_gives_the_same_message_every_time(tmp_path, fault_reset):
+    """The EMCY at boot is kept, not a stop (the race the issue saw: EMCY abort or the
+    statusword refusal); three bring-ups, one message."""
+    seen = set()
+    for _ in range(3):
+        link = make_link(tmp_path, "cia402", sections={"sim": {"misbehave": {"left": "fault"}},
+                                                       "cia402": {"fault_reset": fault_reset,
+                                                                  "state_timeout_s": 0.5}})
+        try:
+            link.start()
+            seen.add(tuple(link.profile.bringup_faults))
+        except LinkInitializationError as exc:
+            seen.add(str(exc))
+        finally:
+            link.shutdown()
+    assert len(seen) == 1
+    (one,) = seen
+    assert ("fault reset sent" in one[0]) if fault_reset else one.endswith("0x00 then 0x80)")
+
+
+def test_cia402_fault_reset_takes_a_rising_edge_of_bit_7():
+    """The simulated drive as CiA 402 says: bit 7 held high resets nothing; 0 then 1 does."""
+    from wmr_hil.bridges.can.cia402 import objects as co
+    from wmr_hil.bridges.can.cia402.sim import SimCia402Drive
+    sent = []
+    d = SimCia402Drive.__new__(SimCia402Drive)
+    d.state, d.controlword, d.kind, d.id, d.error_register = co.FAULT, 0x80, None, 1, 3
+    d.bench = types.SimpleNamespace(send=lambda i, data: sent.append((i, bytes(data))))
+    d.on_controlword(0x80)  # level, no edge
+    assert d.state == co.FAULT and sent == []
+    d.on_controlword(0x00)
+    d.on_controlword(0x80)  # the rising edge
+    assert d.state == co.SWITCH_ON_DISABLED and d.error_register == 0
+    assert sent == [(0x81, co.encode_emcy(0x0000, 0))]  # EMCY: error reset
 
 
 def _last_rpdo_torques(frames, ids=(0x201, 0x202)):
@@ -185,7 +233,7 @@ def test_cia402_emcy_mid_run_is_a_safe_stop_naming_the_code(tmp_path):
     lis = Listener(bus_of(link))
     exc, res = expect_stop(link)
     frames = lis.drain()
-    assert "cia402 drive right (node 2): EMCY 0x2310 (current, device output side), error register 0x03" in str(exc)
+    assert "cia402 drive right (node 2): EMCY 0x2310 (continuous over-current; current, device output side), error register 0x03" in str(exc)
     # noticed in the answer to SYNC 300; stopped within two control periods
     assert 299 <= res.ticks <= 301, res.ticks
     assert _last_rpdo_torques(frames) == {0x201: b"\x00\x00", 0x202: b"\x00\x00"}
@@ -214,6 +262,47 @@ def test_cia402_statusword_leaving_operation_enabled_is_a_safe_stop(tmp_path):
     exc, res = expect_stop(link, on_tick=on_tick)
     assert "cia402 drive left (node 1): statusword 0x0008 shows FAULT: the drive left OPERATION ENABLED" in str(exc)
     assert 100 <= res.ticks <= 102
+
+
+@pytest.mark.parametrize("fw, bits", [("0.5", "0x00000040 (MOTOR_FAILED)"), ("0.6", "0x00000020 (DRV_FAULT)")])
+def test_odrive_axis_error_latched_at_boot_is_refused_by_name_and_nothing_cleared(tmp_path, fw, bits):
+    link = make_link(tmp_path, "odrive", sections={"sim": {"misbehave": {"right": "boot_error"}},
+                                                   "odrive": {"firmware": fw}})
+    lis = Listener(bus_of(link))
+    with pytest.raises(LinkInitializationError) as ei:
+        run(link, 0.05)
+    frames = lis.drain()
+    assert str(ei.value) == (f"odrive drive right (node 1): axis error {bits} latched at bring-up "
+                             f"(axis state IDLE); not cleared: set odrive.clear_errors = true to send "
+                             f"Clear_Errors")
+    sent = {f.arbitration_id for f in frames if not f.is_remote_frame}
+    clear = {op_frame(n, "CLEAR_ERRORS") for n in (0, 1)}
+    closed = {op_frame(n, "SET_AXIS_STATE") for n in (0, 1)}
+    assert not sent & clear  # nothing cleared, nothing armed
+    assert all(struct_u32(f.data) != 8 for f in frames if f.arbitration_id in closed)
+
+
+def test_odrive_axis_error_at_boot_with_clear_errors_is_reported_then_cleared(tmp_path):
+    link = make_link(tmp_path, "odrive", sections={"sim": {"misbehave": {"right": "boot_error"}},
+                                                   "odrive": {"clear_errors": True}})
+    lis = Listener(bus_of(link))
+    assert run(link, 0.05).completed
+    frames = lis.drain()
+    assert link.profile.bringup_errors == [
+        "odrive drive right (node 1): axis error 0x00000040 (MOTOR_FAILED) latched at bring-up "
+        "(axis state IDLE); Clear_Errors sent (odrive.clear_errors = true)"]
+    cleared = [f.arbitration_id for f in frames if f.arbitration_id in
+               {op_frame(n, "CLEAR_ERRORS") for n in (0, 1)}]
+    assert cleared == [op_frame(1, "CLEAR_ERRORS")]  # the axis with the error, once
+
+
+def op_frame(node, cmd):
+    from wmr_hil.bridges.can.odrive import proto as op
+    return op.frame_id(node, getattr(op, cmd))
+
+
+def struct_u32(data):
+    return int.from_bytes(bytes(data[:4]), "little")
 
 
 @pytest.mark.parametrize("fw, bits", [("0.5", "0x00000040 (MOTOR_FAILED)"), ("0.6", "0x00000020 (DRV_FAULT)")])

@@ -84,9 +84,11 @@ def test_emcy_decoding_and_meaning():
     data = co.encode_emcy(0x2310, 0x03, b"\x01\x02")
     assert len(data) == 8
     assert co.decode_emcy(data) == (0x2310, 0x03, b"\x01\x02\x00\x00\x00")
-    assert co.emcy_meaning(0x2310) == "current, device output side"
+    assert co.emcy_meaning(0x2310) == "continuous over-current; current, device output side"
+    assert co.emcy_meaning(0x2311) == "current, device output side"  # a class only
+    assert co.emcy_meaning(0x7300) == "sensor" and co.emcy_meaning(0x7000) == "additional modules"
     assert co.emcy_meaning(0x8130) == "life guard or heartbeat error"
-    assert co.emcy_meaning(0x4210) == "device temperature"
+    assert co.emcy_meaning(0x4210) == "excess temperature, device; device temperature"
     with pytest.raises(ValueError, match="8 bytes"):
         co.decode_emcy(b"\x00\x10")
 

@@ -73,7 +73,7 @@ def test_bridge_process_serves_a_lockstep_run(tmp_path, profile):
 
 
 @pytest.mark.parametrize("profile, misbehave, match", [
-    ("cia402", "emcy@100", "EMCY 0x2310 (current, device output side)"),
+    ("cia402", "emcy@100", "EMCY 0x2310 (continuous over-current; current, device output side)"),
     ("odrive", "axis_error@100", "axis error 0x00000040 (MOTOR_FAILED)")])
 def test_link_started_process_and_a_drive_that_fails_mid_run(tmp_path, profile, misbehave, match):
     cfg = link_config(tmp_path, profile, link={"node": "process", "plant": "reference"},
