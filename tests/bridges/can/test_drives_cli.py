@@ -141,3 +141,23 @@ def test_simulated_axis_answers_get_iq_and_get_torques_requests_decoded_by_canto
     finally:
         bus.shutdown()
         sim.stop()
+
+
+@pytest.mark.parametrize("clear", [False, True])
+def test_drives_check_shows_an_odrive_error_latched_at_boot(tmp_path, clear):
+    """Issue 20: the error is named before anything is cleared: refused (exit 1, the error
+    by name), or with odrive.clear_errors reported in the axis's entry, then cleared."""
+    cfg = link_config(tmp_path, "odrive", sim={"misbehave": {"left": "boot_error"}},
+                      odrive={"clear_errors": clear})
+    out = tmp_path / "check.json"
+    code, stdout, err = run_cli("drives", "check", "--link-config", str(cfg), "--plant", "reference",
+                                "--json", str(out))
+    found = "odrive drive left (node 0): axis error 0x00000040 (MOTOR_FAILED) latched at bring-up"
+    if not clear:
+        assert code == 1 and found in err and "set odrive.clear_errors = true" in err
+        return
+    assert code == 0, err
+    rep = json.loads(out.read_text())
+    left, right = rep["drives"]
+    assert left["at_bring_up"].startswith(found) and "Clear_Errors sent" in left["at_bring_up"]
+    assert right["at_bring_up"] == "no error" and f"at_bring_up {found}" in stdout
