@@ -37,6 +37,7 @@ def inspect_fmu(mp: PlantMapping) -> FmuInfo:
         raise LinkConfigError(f"{where}: FMU file '{fmu_file}' not found")
     if not zipfile.is_zipfile(fmu_file):
         raise LinkConfigError(f"{where}: '{fmu_file}' is not an FMU (not a ZIP archive)")
+    check_archive(fmu_file, where, mp.max_extract_mb, mp.max_ratio)
     try:
         md = read_model_description(str(fmu_file), validate=False)
     except Exception as exc:
@@ -57,6 +58,40 @@ def inspect_fmu(mp: PlantMapping) -> FmuInfo:
     plat = fmpy.platform if major == "2" else fmpy.platform_tuple
     binary = f"binaries/{plat}/{ident}{fmpy.sharedLibraryExtension}"
     return FmuInfo(fmu_file, md, "2.0" if major == "2" else "3.0", ident, binary)
+
+
+#: archive bounds (``[fmu] max_extract_mb``, ``max_ratio``): what an FMU may unpack to in
+#: all, and how far one entry of more than RATIO_FLOOR_B bytes may have been compressed
+#: (an FMU's binaries and XML compress 2 to 20 times; a zero-filled bomb over 1000 times)
+MAX_EXTRACT_MB = 1024.0
+MAX_RATIO = 200.0
+RATIO_FLOOR_B = 1 << 20
+
+
+def check_archive(path: Path, where: str, max_mb: float = MAX_EXTRACT_MB,
+                  max_ratio: float = MAX_RATIO) -> None:
+    """Refuse, before anything is extracted, an archive with an entry outside the
+    extraction folder (absolute, a drive, or through ``..``) or one that would unpack far
+    beyond its size (a bomb): :class:`LinkConfigError` naming the entry (exit 2)."""
+    with zipfile.ZipFile(path) as zf:
+        infos = zf.infolist()
+    total = 0
+    for zi in infos:
+        name = zi.filename
+        parts = name.replace("\\", "/").split("/")
+        if name.startswith(("/", "\\")) or (len(name) > 1 and name[1] == ":") or ".." in parts:
+            raise LinkConfigError(f"{where}: '{path}' has the entry {name!r}, outside the folder it "
+                                  "is extracted to (absolute or through '..'); refused, nothing extracted")
+        total += zi.file_size
+        if zi.file_size > RATIO_FLOOR_B and zi.file_size > max_ratio * max(1, zi.compress_size):
+            raise LinkConfigError(
+                f"{where}: '{path}': entry {name!r} unpacks to {zi.file_size} bytes from "
+                f"{zi.compress_size} ({zi.file_size / max(1, zi.compress_size):.0f} x; the bound is "
+                f"fmu.max_ratio = {max_ratio:g}): refused as a likely archive bomb, nothing extracted")
+    if total > max_mb * 1e6:
+        raise LinkConfigError(
+            f"{where}: '{path}' unpacks to {total / 1e6:.1f} MB, more than fmu.max_extract_mb = "
+            f"{max_mb:g}: refused, nothing extracted")
 
 
 def fmu_description(fmu_file: Path, md: Any, fmi_version: str) -> dict[str, Any]:

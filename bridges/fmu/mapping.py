@@ -24,7 +24,8 @@ COMMAND_SIGNALS = ("tau_left_nm", "tau_right_nm")
 MEASUREMENT_SIGNALS = ("x_m", "y_m", "theta_rad", "v_mps", "omega_radps",
                        "wheel_left_radps", "wheel_right_radps")
 SECTION_KEYS = {
-    "fmu": ("path", "fmi_version", "communication_step_s", "instance_name"),
+    "fmu": ("path", "fmi_version", "communication_step_s", "instance_name", "max_extract_mb",
+            "max_ratio"),
     "commands": COMMAND_SIGNALS,
     "measurements": MEASUREMENT_SIGNALS,
     "plant_channels": PLANT_CHANNELS,
@@ -92,6 +93,9 @@ class PlantMapping:
     #: motion (probe.py); the kinematic tolerance (relative)
     motion_probe: bool = True
     probe_tolerance: float = 0.02
+    #: [fmu] archive bounds (archive.check_archive)
+    max_extract_mb: float = 1024.0
+    max_ratio: float = 200.0
 
     @property
     def builtin(self) -> str | None:
@@ -285,9 +289,16 @@ def load_mapping(source: str | Path | Mapping[str, Any]) -> PlantMapping:
     tol = checks.get("tolerance", 0.02)
     if not (_num(tol) and 0 < tol < 1):
         problems.append(f"checks.tolerance: must be a number in (0, 1), got {tol!r}")
+    bounds = {}
+    for k in ("max_extract_mb", "max_ratio"):
+        if k in fmu:
+            if not (_num(fmu[k]) and fmu[k] > 0):
+                problems.append(f"fmu.{k}: must be a number > 0, got {fmu[k]!r}")
+            else:
+                bounds[k] = float(fmu[k])
     if problems:
         raise FmuMappingError(problems, source=name)
-    return PlantMapping(motion_probe=probe, probe_tolerance=float(tol),
+    return PlantMapping(motion_probe=probe, probe_tolerance=float(tol), **bounds,
                         source=name, path=path, fmi_version=version,
                         communication_step_s=float(step) if step is not None else None,
                         instance_name=inst, commands=commands, measurements=measurements,
