@@ -38,14 +38,15 @@ from wmr_hil.seam.link import ConfigKind, Link
 
 from . import env as ros_env
 from .config import Ros2Config, check_link_config, load
-from .mapping import NS, command_array, ns_to_seconds, yaw_of
-from .node import RosNode, qos_mismatch
+from .mapping import NS, SEQ_LABEL, command_array, ns_to_seconds, yaw_of
+from .graph import GraphWait
+from .node import RosNode
 from .odometry import WheelOdometry
 
 _NO_STAMP = -1
 
 
-class Ros2Link(Link):
+class Ros2Link(GraphWait, Link):
     name = "ros2"
     time_mode = "lockstep"
     cli_options = {"link_config": "link_config"}
@@ -108,7 +109,10 @@ class Ros2Link(Link):
         if cfg.robot == "process":
             self._spawn_robot(envd, misbehave)
         self.rn = rn = RosNode("wmr_hil_link", cfg.domain_id, envd)
+        from std_msgs.msg import MultiArrayDimension
+        n = len(cfg.joint_order)
         self._cmd_msg = Float64MultiArray()
+        self._cmd_msg.layout.dim = [MultiArrayDimension(label="joints", size=n, stride=n)]
         self._pub_cmd = rn.publisher(Float64MultiArray, cfg.topic("commands"), cfg.qos["commands"])
         self._pub_clock = None
         if self.time_mode == "lockstep":
@@ -130,48 +134,6 @@ class Ros2Link(Link):
                             self.rk4_step_s, misbehave)
         cmd += ["--domain-id", str(self.cfg.domain_id)]
         self._proc, self._stderr = start_robot(cmd, envd, self.cfg.connect_timeout_s)
-
-    def _endpoints(self) -> list[tuple[str, str, Any, Any]]:
-        """(what, topic, our QoS spec, the graph query) of every endpoint we need."""
-        cfg, n = self.cfg, self.rn.node
-        out = [("subscriber", cfg.topic("commands"), cfg.qos["commands"], n.get_subscriptions_info_by_topic),
-               ("publisher", cfg.topic("joint_states"), cfg.qos["joint_states"], n.get_publishers_info_by_topic)]
-        if cfg.pose == "odometry":
-            out.append(("publisher", cfg.topic("odometry"), cfg.qos["odometry"], n.get_publishers_info_by_topic))
-        if self.time_mode == "lockstep":
-            out.append(("subscriber", cfg.topic("clock"), cfg.qos["clock"], n.get_subscriptions_info_by_topic))
-        return out
-
-    def _wait_graph(self) -> None:
-        """Until every topic has its peer (the robot's endpoints discovered), then the QoS
-        of each against ours: a mismatch is refused here, naming the topic and policy."""
-        deadline = time.monotonic() + self.cfg.connect_timeout_s
-        eps = self._endpoints()
-        while True:
-            missing = [f"{topic} (no {what})" for what, topic, _, q in eps if not q(topic)]
-            if not missing:
-                break
-            self._robot_gone()
-            if time.monotonic() > deadline:
-                raise LinkInitializationError(
-                    f"ros2: within {self.cfg.connect_timeout_s} s (domain {self.cfg.domain_id}) "
-                    f"the robot did not appear on: {', '.join(missing)}")
-            self.rn.spin_once(0.05)
-        problems = []
-        for what, topic, spec, q in eps:
-            for info in q(topic):
-                for why in qos_mismatch(spec, info.qos_profile, we_subscribe=what == "publisher"):
-                    node = info.node_name if not info.node_name.startswith("_") else "?"
-                    problems.append(f"{topic}: {why} (node {node}; "
-                                    f"ros2.qos.{self._kind_of(topic)} in the link config)")
-        if problems:
-            raise LinkInitializationError("ros2: QoS that cannot match:\n  " + "\n  ".join(problems))
-
-    def _kind_of(self, topic: str) -> str:
-        for k in ("commands", "joint_states", "odometry", "clock"):
-            if self.cfg.topic(k) == topic:
-                return k
-        return "?"
 
     def _robot_gone(self) -> None:
         p = self._proc
@@ -282,8 +244,28 @@ class Ros2Link(Link):
 
     def start(self) -> Measurement:
         self._t_ns = 0
+        self._step = 0
         if self.time_mode == "lockstep":
-            self._publish_clock(0)
+            # the handshake: clock 0 until the robot answers it (it answers once our
+            # commands reach it), then every step's command is the one it applies
+            deadline = time.monotonic() + self.cfg.connect_timeout_s
+            while True:
+                self._send(0.0, 0.0, 0)
+                self._publish_clock(0)
+                end = time.monotonic() + 0.1
+                while time.monotonic() < end:
+                    self.rn.spin_once(0.02)
+                    js = self._js
+                    if js is not None and self._stamp(js) == 0:
+                        break
+                js = self._js
+                if js is not None and self._stamp(js) == 0:
+                    break
+                self._robot_gone()
+                if time.monotonic() > deadline:
+                    raise LinkTimeoutError(
+                        f"ros2: the robot did not answer /clock at 0 s within "
+                        f"{self.cfg.connect_timeout_s} s (is it on use_sim_time?){self._gone_note()}")
             self._meas = self._await(0)
             return self._meas
         deadline = time.monotonic() + self.cfg.connect_timeout_s
@@ -297,19 +279,23 @@ class Ros2Link(Link):
         self._wall_t0 = self._last_js_stamp
         return self._measurement(0, js, self._odom, 0.0)
 
-    def _send(self, tau_left_nm: float, tau_right_nm: float) -> None:
-        self._cmd_msg.data = command_array(self._order, self._left, self._right,
-                                           tau_left_nm, tau_right_nm)
+    def _send(self, tau_left_nm: float, tau_right_nm: float, seq: int | None = None) -> None:
+        msg = self._cmd_msg
+        msg.data = command_array(self._order, self._left, self._right, tau_left_nm, tau_right_nm)
+        if seq is not None:  # lockstep: the step it is for (see .robot)
+            msg.layout.dim[0].label = SEQ_LABEL + str(seq)
         self._pub_cmd.publish(self._cmd_msg)
         self.counts["tx"] += 1
 
     def exchange(self, tau_left_nm: float, tau_right_nm: float, dt_s: float) -> Measurement:
-        self._send(tau_left_nm, tau_right_nm)
         if self.time_mode == "lockstep":
+            self._step += 1
+            self._send(tau_left_nm, tau_right_nm, self._step)
             dt_ns = self.dt_ns if dt_s == self.dt_s else int(round(dt_s * NS))
             self._t_ns += dt_ns
             self._publish_clock(self._t_ns)
             return self._await(self._t_ns)
+        self._send(tau_left_nm, tau_right_nm)
         # wall: the freshest joint states, within the watchdog
         js = self._js
         age = time.monotonic() - self._js_mono

@@ -21,6 +21,8 @@ import math
 from dataclasses import dataclass
 
 TWO_PI = 2.0 * math.pi
+#: the label of an effort command's first dimension: the lockstep step it is for
+SEQ_LABEL = "wmr_hil_seq="
 NS = 1_000_000_000
 
 

@@ -9,7 +9,13 @@ forward-command controller takes them), steps the plant and publishes
 
 Lockstep (``use_sim_time``): it steps on ``/clock`` (``rosgraph_msgs/Clock``): a clock
 message at T steps the plant from its time to T with the newest command and publishes the
-states stamped T (the first, at its own time, steps nothing). Wall: it steps on its own
+states stamped T (a clock at its own time steps nothing, and is answered only once the
+commands' writer is matched to this robot's reader: the link's start handshake). The
+command and the clock are two topics, and DDS orders nothing between them (measured: 1
+step in 1500 took the previous command): the link tags each command with the step it is
+for (``layout.dim[0].label = "wmr_hil_seq=<k>"``, which an effort controller ignores), and
+a clock whose command has not arrived yet waits for it. Untagged commands (another
+controller) are applied as they come. Wall: it steps on its own
 clock every ``dt`` (absolute deadlines), stamped with the wall time since start.
 
 Misbehaviour for tests (``--misbehave``): ``silent_after_s=T`` stops the joint states
@@ -33,7 +39,7 @@ from wmr_hil.control.signals import Measurement
 
 from . import env as ros_env
 from .config import Ros2Config, load
-from .mapping import NS, ns_to_seconds, split_ns, torques_of, yaw_quaternion
+from .mapping import NS, SEQ_LABEL, ns_to_seconds, split_ns, torques_of, yaw_quaternion
 
 
 def make_plant(kind: str, robot: RobotParams, initial: InitialState, plant_config: Any,
@@ -99,12 +105,14 @@ class SimRobot:
         self.efforts = {cfg.left.name: 0.0, cfg.right.name: 0.0}
         self.tau = (0.0, 0.0)
         self.stats = {"commands": 0, "bad_commands": 0, "steps": 0, "clock_backwards": 0,
-                      "overruns": 0, "last_command": None}
+                      "overruns": 0, "clock_before_commands": 0, "clock_before_its_command": 0,
+                      "last_command": None}
         envd = ros_env.ros_environment(cfg.domain_id, cfg.fastdds_profile,
                                        system=cfg.environment == "system")
         self.rn = RosNode("wmr_hil_sim_robot", cfg.domain_id, envd, use_sim_time=mode == "lockstep")
         self.out = RobotOutputs(cfg)
-        self.rn.subscription(Float64MultiArray, cfg.topic("commands"), self._on_cmd, cfg.qos["commands"])
+        self.sub_cmd = self.rn.subscription(Float64MultiArray, cfg.topic("commands"), self._on_cmd,
+                                            cfg.qos["commands"])
         if mode == "lockstep":
             self.rn.subscription(Clock, cfg.topic("clock"), self._on_clock, cfg.qos["clock"])
         js_qos = cfg.qos["joint_states"]
@@ -113,6 +121,8 @@ class SimRobot:
         self.pub_js = self.rn.publisher(JointState, cfg.topic("joint_states"), js_qos)
         self.pub_odom = self.rn.publisher(Odometry, cfg.topic("odometry"), cfg.qos["odometry"])
         self.k = 0
+        self.cmd_seq: int | None = None  # the step the newest command is for (the link tags it)
+        self.pending_clock: int | None = None
         self._lock = threading.Lock()
 
     def _on_cmd(self, msg: Any) -> None:
@@ -126,6 +136,14 @@ class SimRobot:
             self.efforts = dict(zip(cfg.joint_order, data))
         self.stats["commands"] += 1
         self.stats["last_command"] = list(data)
+        dim = msg.layout.dim
+        if dim and dim[0].label.startswith(SEQ_LABEL):
+            self.cmd_seq = int(dim[0].label[len(SEQ_LABEL):])
+            pend = self.pending_clock
+            if pend is not None and self.cmd_seq >= self.stats["steps"] + 1:
+                self.pending_clock = None
+                self._step_to(pend)
+                self._publish()
 
     def _publish(self) -> None:
         t = ns_to_seconds(self.t_ns)
@@ -154,7 +172,18 @@ class SimRobot:
             self.stats["clock_backwards"] += 1
             return
         if t_ns > self.t_ns:
+            if self.cmd_seq is not None and self.cmd_seq < self.stats["steps"] + 1:
+                # the command for this step is still on its way (two topics, no order
+                # between them): step when it arrives
+                self.pending_clock = t_ns
+                self.stats["clock_before_its_command"] += 1
+                return
             self._step_to(t_ns)
+        elif self.sub_cmd.get_publisher_count() == 0:
+            # not answered until the commands' writer is matched here: a command sent
+            # before that would be lost, and the step after it taken with the old one
+            self.stats["clock_before_commands"] += 1
+            return
         self._publish()
 
     def run(self, stop: threading.Event) -> None:
@@ -163,6 +192,8 @@ class SimRobot:
                 self.rn.spin_once(0.1)
             return
         self.rn.spin_in_thread()
+        while not stop.is_set() and self.sub_cmd.get_publisher_count() == 0:
+            time.sleep(0.01)  # the robot's time starts when a controller is there
         dt_ns = int(round(self.dt_s * NS))
         t0 = time.monotonic_ns()
         k = 0

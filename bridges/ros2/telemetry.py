@@ -21,7 +21,6 @@ the domain from ``$ROS_DOMAIN_ID`` (else 0), the loopback profiles.
 
 from __future__ import annotations
 
-import math
 import os
 from pathlib import Path
 from typing import Any

@@ -106,14 +106,14 @@ def test_case2_at_the_interface_in_lockstep_equals_the_fmu_link(tmp_path, domain
         k: v for k, v in kw.items() if k in ("robot", "initial", "rk4_step_s", "dt_s", "mode")})))
     print(f"ros2 lockstep: {ros.ticks} ticks in {wall:.1f} s ({wall / ros.ticks * 1e3:.2f} ms a tick)")
     assert ros.completed and ros.ticks == conv.ticks == bare.ticks
-    assert ros.realisation == conv.realisation if hasattr(ros, "realisation") else True
+    assert ros.realisation == conv.realisation
     for k, v in conv.metrics.items():
         assert ros.metrics[k] == v or (v != v and ros.metrics[k] != ros.metrics[k]), k  # bit for bit
     for k, v in bare.metrics.items():
         if isinstance(v, float) and v == v:
             d = abs(ros.metrics[k] - v)
             print(f"  {k}: ros2 {ros.metrics[k]:.12g} bare FMU {v:.12g} |diff| {d:.2e}")
-            assert d <= 1e-9 * max(abs(v), 1e-3), k
+            assert d <= 1e-9 * max(abs(v), 1e-3), k  # the conversions' rounding (seen: 2e-12)
     assert ros.observer == conv.observer
 
 
@@ -197,7 +197,7 @@ def test_joint_states_that_stop_are_a_safe_stop_within_two_periods(tmp_path, dom
     dt = 0.01
     cfg = _robot_cfg(tmp_path, watchdog_s=2 * dt)
     link = Ros2Link(dt_s=dt, mode="wall", link_config=cfg, domain_id=domain,
-                    misbehave={"silent_after_s": 0.5})
+                    misbehave={"silent_after_s": 1.0})
     try:
         link.start()
         ages = []
@@ -229,11 +229,13 @@ def test_a_misbehaving_robot_is_a_clear_stop_with_zero_effort_last(tmp_path, dom
     def factory(name, **kw):
         links.append(Ros2Link(**kw))
         return links[-1]
-    res = run_scenario(sc, "ftc", "ros2", {"link_config": CFG, "domain_id": domain,
-                                           "misbehave": misbehave}, link_factory=factory)
-    print(res.stop_reason)
-    assert not res.completed and expect in res.stop_reason
-    assert 0.2 <= res.t_end_s <= 0.21 if hasattr(res, "t_end_s") else True
+    with pytest.raises(PlantError) as ei:
+        run_scenario(sc, "ftc", "ros2", {"link_config": CFG, "domain_id": domain,
+                                         "misbehave": misbehave}, link_factory=factory)
+    res = ei.value.result
+    print(res.stop_reason, res.ticks)
+    assert expect in str(ei.value) and not res.completed and expect in res.stop_reason
+    assert res.ticks == round(0.2 / sc.dt_s)  # stopped at the first bad joint state
     assert links[0].robot_stats["last_command"] == [0.0, 0.0]
 
 
