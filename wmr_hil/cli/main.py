@@ -13,7 +13,7 @@ from wmr_hil.sensing.sensors import PRESETS as SENSOR_PRESETS
 from wmr_hil.exceptions import BadInputError, RunStopped, WmrHilError
 from wmr_hil.config.inputs import number
 from wmr_hil.run.stopping import StopSignals
-from wmr_hil.seam.registry import LINKS
+from wmr_hil.seam.registry import LINKS, TELEMETRY
 from wmr_hil.cli.report import format_table, write_json
 
 
@@ -47,21 +47,30 @@ def cmd_run(args: argparse.Namespace, stop: StopSignals) -> int:
     error: BaseException | None = None
     telemetry = None
     res = None
+    live = None
     try:
+        if args.live:  # a Foxglove WebSocket server on 127.0.0.1 (wmr_hil/run/live.py)
+            from wmr_hil.run.live import LiveView, announce
+            with stop.interruptible():
+                live = LiveView(args.live_port or 0, sc.as_dict(), sc.dt_s)
+                announce(live)
+                if args.live_wait:
+                    live.wait_for_viewer(args.live_wait)
         if args.telemetry:
             from wmr_hil.run.telemetry import TelemetryPublisher
             listen = [args.telemetry_listen] if args.telemetry_listen else None
             with stop.interruptible():
                 telemetry = TelemetryPublisher(args.telemetry_config, args.robot_id,
-                                               every_n_ticks=args.telemetry_every, listen=listen)
-            print(f"telemetry: zenoh key '{telemetry.key}' every {args.telemetry_every} ticks; "
-                  f"connect to {telemetry.endpoint}", file=sys.stderr)
+                                               every_n_ticks=args.telemetry_every, listen=listen,
+                                               transport=args.telemetry)
+            print(f"telemetry: {args.telemetry} key '{telemetry.key}' every {args.telemetry_every} "
+                  f"ticks; connect to {telemetry.endpoint}", file=sys.stderr)
         res = run_scenario(sc, args.controller, args.plant, plant_options(args), args.record,
                            record_format=args.format or "csv",
                            duration_s=args.duration, realtime=args.realtime, clock=clock,
                            watchdog_timeout_s=args.watchdog_ms / 1e3, telemetry=telemetry,
                            max_plant_lag_s=args.max_plant_lag_ms / 1e3,
-                           stop=stop)
+                           stop=stop, **({"live": live} if live is not None else {}))
     except WmrHilError as exc:
         res = getattr(exc, "result", None)
         if res is None and not isinstance(exc, RunStopped):
@@ -70,6 +79,8 @@ def cmd_run(args: argparse.Namespace, stop: StopSignals) -> int:
     finally:
         if telemetry is not None and res is None:
             telemetry.close()
+        if live is not None:
+            live.close()
     if res is None:  # stopped before the run began: nothing was done
         if args.json:
             write_json(args.json, {"scenario": sc.name, "plant": args.plant, "controllers": {},
@@ -286,8 +297,10 @@ def build_parser(bridges: bool = True) -> argparse.ArgumentParser:
     p.add_argument("--max-plant-lag-ms", type=number(float, gt=0, le=3_600_000), metavar="MS",
                    help="with --realtime: stop when the plant's time (from the drives' or the "
                         "node's feedback) falls this far behind the wall clock (default 200)")
-    p.add_argument("--telemetry", action="store_true",
-                   help="publish live state on zenoh (loopback-only session; see docs/zenoh.md)")
+    p.add_argument("--telemetry", nargs="?", const="zenoh", default=None, metavar="TRANSPORT",
+                   choices=TELEMETRY.names(),
+                   help="publish live state: zenoh (the default; loopback-only session, "
+                        "docs/zenoh.md) or another telemetry sink (ros2: docs/ros2.md)")
     p.add_argument("--telemetry-every", type=number(int, ge=1, le=1_000_000), metavar="N",
                    help="with --telemetry: one message every N ticks (default 10)")
     p.add_argument("--telemetry-listen", metavar="ENDPOINT",
@@ -296,6 +309,13 @@ def build_parser(bridges: bool = True) -> argparse.ArgumentParser:
     p.add_argument("--telemetry-config", metavar="FILE",
                    help="with --telemetry: zenoh session config (json5)")
     p.add_argument("--robot-id", help="with --telemetry: robot name in the zenoh keys (default wmr1)")
+    p.add_argument("--live", action="store_true",
+                   help="serve the run live to Foxglove: a WebSocket server on 127.0.0.1 with the "
+                        "channels of --format foxglove (docs/recording.md)")
+    p.add_argument("--live-port", type=number(int, ge=0, le=65535), metavar="N",
+                   help="with --live: the port (default 0: a free one, printed)")
+    p.add_argument("--live-wait", type=number(float, ge=0, le=3600), metavar="S",
+                   help="with --live: wait up to S s for a viewer to subscribe before the run starts")
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("compare", help="run pid, ipid and ftc on scenarios and tabulate")

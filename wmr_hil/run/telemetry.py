@@ -25,6 +25,12 @@ def telemetry_class(name: str) -> type:
     return TELEMETRY.load(name)
 
 
+def _reference(controller: Any) -> list[float] | None:
+    """The reference pose [x_m, y_m, theta_rad] the controller tracks this tick (or None)."""
+    ref = getattr(controller, "ref", None)
+    return None if ref is None else [ref.x_m, ref.y_m, ref.theta_rad]
+
+
 class TelemetryPublisher:
     """Publish pose, tracking errors, fault estimates and timing, decimated.
 
@@ -62,7 +68,7 @@ class TelemetryPublisher:
             {"ex_m": ex, "ey_m": ey, "etheta_rad": eth, "ep_m": (ex * ex + ey * ey) ** 0.5},
             {"dv_hat_mps": controller.dv_hat, "domega_hat_radps": controller.dw_hat},
             None, v_mps=m.v_mps, omega_radps=m.omega_radps,
-            tau_nm=[controller.tau_l, controller.tau_r])
+            tau_nm=[controller.tau_l, controller.tau_r], reference=_reference(controller))
 
     def close(self, result: Any = None) -> None:
         """Publish a final message (the run's result and timing) and close the session."""
