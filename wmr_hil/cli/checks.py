@@ -118,6 +118,11 @@ def check_run(args: argparse.Namespace, dt_s: float) -> None:
         if used:
             raise BadInputError(f"{', '.join(used)}: {'has' if len(used) == 1 else 'have'} "
                                 "effect only with --telemetry")
+    if not args.live:
+        used = [_flag(n) for n in ("live_port", "live_wait") if _given(args, n)]
+        if used:
+            raise BadInputError(f"{', '.join(used)}: {'has' if len(used) == 1 else 'have'} "
+                                "effect only with --live")
     if _given(args, "telemetry_config"):
         check_input_file(args.telemetry_config, "--telemetry-config")
     if _given(args, "duration"):

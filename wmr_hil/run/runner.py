@@ -91,7 +91,7 @@ def _set_up(sc: Scenario, controller: str, plant: str, plant_options: dict[str, 
         cfg = sc.isolation
         iso = Isolator(spec.model, sc.eval_start_s, cfg.wheel_threshold_radps,
                        cfg.torque_threshold_nm, cfg.hold_s, cfg.ratio, cfg.torque_rel_threshold,
-                       cfg.friction_rel_threshold)
+                       cfg.friction_rel_threshold, cfg.both_ratio)
     loop_options.setdefault("isolator", iso)
     link = link_factory(plant, robot=plant_robot(sc), initial=sc.initial, dt_s=sc.dt_s,
                         rk4_step_s=sc.rk4_step_s, **opts)
@@ -109,6 +109,7 @@ def _set_up(sc: Scenario, controller: str, plant: str, plant_options: dict[str, 
     ctrl = build_controller(sc, spec, layer)
     recorder = None
     meta: dict[str, Any] = {}
+    live = loop_options.pop("live", None)  # a LiveView (wmr_hil.run.live): rows to a viewer
     if record_dir is not None:
         meta = {
             "wmr_hil_version": __version__,
@@ -133,6 +134,9 @@ def _set_up(sc: Scenario, controller: str, plant: str, plant_options: dict[str, 
             recorder = Recorder(record_dir, recording_name(sc.name, controller, plant), meta,
                                 formats=FORMATS.get(record_format, (record_format,)),
                                 dt_s=sc.dt_s)
+        if live is not None:
+            from wmr_hil.run.live import attach
+            recorder = attach(live, recorder)
         return link, ctrl, recorder, duration, dict(loop_options, clock=clock), layer
     except BaseException as exc:
         _release(link, recorder, exc)  # a link (a node, an FMU instance) is never left behind
@@ -191,6 +195,7 @@ def compare(sc: Scenario, controllers: tuple[str, ...] | None = None,
         c["on_estimator"] = obs.get("on_estimator")
         c["isolation_channel"] = obs.get("isolation_channel")
         c["isolation_time_s"] = obs.get("isolation_time_s")
+        c["isolation_candidates"] = obs.get("isolation_candidates")
         if obs.get("detecting") and (out["observer"] is None or name == "ftc"):
             out["observer"] = obs
     if out["observer"] is None:
