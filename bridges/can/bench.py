@@ -45,7 +45,8 @@ class SimBench(ServesOnThread):
     def __init__(self, plant_factory: Callable[[], Link], *, interface: str = "virtual",
                  channel: str = "vcan0", bitrate: int | None = None, bus: can.BusABC | None = None,
                  loc_node_id: int | None = None, mode: str = "lockstep",
-                 heartbeat_period_s: float = 0.05, max_wall_step_s: float = 0.05):
+                 heartbeat_period_s: float = 0.05, max_wall_step_s: float = 0.05,
+                 loc_heartbeat: str = "wmr", pose_counter_start: int = 0):
         self._factory = plant_factory
         self.plant = plant_factory()
         self._plant_started = False
@@ -74,6 +75,9 @@ class SimBench(ServesOnThread):
             self._pose_ids = (ids["PoseXY"], ids["PoseTheta"])
             self._loc_hb_id = ids["Heartbeat"]
             self._loc_hb_period = heartbeat_period_s
+            #: as a node of another make: its heartbeat (wmr, canopen, none), its counter's start
+            self._loc_hb_kind = loc_heartbeat
+            self._pose_c0 = pose_counter_start
             self.handlers[ids["PlantFaultMass"]] = self._on_plant_fault
             self.handlers[ids["PlantFaultLoss"]] = self._on_plant_fault
             self.add_timer(self._loc_heartbeat, heartbeat_period_s)
@@ -202,11 +206,16 @@ class SimBench(ServesOnThread):
         if self.loc_node_id is None or self.m is None:
             return
         m = self.m
-        xy, th = encode_pose(m.x_m, m.y_m, m.theta_rad, counter)
+        xy, th = encode_pose(m.x_m, m.y_m, m.theta_rad, counter + self._pose_c0)
         self.send(self._pose_ids[0], xy)
         self.send(self._pose_ids[1], th)
 
-    def _loc_heartbeat(self, _now: float) -> float:
+    def _loc_heartbeat(self, _now: float) -> float | None:
+        if self._loc_hb_kind == "none":
+            return None
+        if self._loc_hb_kind == "canopen":
+            self.send(self._loc_hb_id, bytes([NMT_OPERATIONAL]))
+            return self._loc_hb_period
         flags = FAULT_PLANT if self.plant_error else 0
         self.send(self._loc_hb_id, encode_localisation_heartbeat(
             NMT_OPERATIONAL, flags, channel_mask(self.plant.plant_channels)))
@@ -241,6 +250,8 @@ class OnBench:
         loc = cfg.pose.localisation_node_id if cfg.pose.source == "can" else None
         self.bench = SimBench(plant_factory, loc_node_id=loc,
                               heartbeat_period_s=cfg.sim.heartbeat_period_ms / 1000.0,
+                              loc_heartbeat=cfg.sim.localisation_heartbeat,
+                              pose_counter_start=cfg.sim.pose_counter_start,
                               interface=interface, channel=channel, bitrate=bitrate, mode=mode, bus=bus)
         self.add_drives(cfg, mode, dt_s)
 

@@ -21,6 +21,9 @@ POSE_SOURCES = ("can", "odometry")
 #: every cycle (ODrive's Pos_Estimate; CiA 402's 0x6064 with ``cia402.position = true``),
 #: else the velocities
 ODOMETRY_INPUTS = ("auto", "velocity", "position")
+#: a localisation node's liveness at bring-up (``pose.heartbeat``): the project's own
+#: heartbeat, a CANopen one, or none (its pose frames)
+POSE_HEARTBEATS = ("wmr", "canopen", "none")
 
 
 @dataclass(frozen=True)
@@ -65,6 +68,12 @@ class PoseConfig:
     localisation_node_id: int = 3
     #: ``odometry``'s readings (see :data:`ODOMETRY_INPUTS`)
     odometry_input: str = "auto"
+    #: the localisation node's liveness at bring-up (:data:`POSE_HEARTBEATS`): ``wmr``, the
+    #: project's own heartbeat (5 bytes, announces the plant channels); ``canopen``, a
+    #: CANopen heartbeat (1 byte, NMT state) at 0x700 + id; ``none``, the pose frames
+    #: themselves (a node that sends only those: no plant channel then). In the run, the
+    #: pose frames' own flow is the liveness (link.response_timeout_s, the watchdog)
+    heartbeat: str = "wmr"
 
 
 @dataclass(frozen=True)
@@ -77,6 +86,10 @@ class SimConfig:
     #: the motor shaft's position at power-up / NMT reset, in motor turns: a real drive's
     #: position is wherever its encoder is (CiA 402's int32 0x6064 wraps at 2^31 increments)
     position_start_turns: float = 0.0
+    #: the simulated localisation node as one of another make: its heartbeat (``wmr``,
+    #: ``canopen`` or ``none``) and where its PoseTheta counter starts (0..255)
+    localisation_heartbeat: str = "wmr"
+    pose_counter_start: int = 0
 
 
 class Problems(list):
@@ -173,9 +186,17 @@ def load_common(sections: dict[str, Any], p: Problems, max_node_id: int = 127,
     if d["source"] == "can" and d["odometry_input"] != "auto":
         p.append(f"pose.odometry_input: only for pose.source = \"odometry\" (the pose comes from "
                  f"the localisation node with pose.source = \"can\"), got {d['odometry_input']!r}")
-    pose = PoseConfig(d["source"], d["localisation_node_id"], d["odometry_input"])
+    p.need("pose.heartbeat", d["heartbeat"] in POSE_HEARTBEATS,
+           f"must be one of {', '.join(POSE_HEARTBEATS)}", d["heartbeat"])
+    pose = PoseConfig(d["source"], d["localisation_node_id"], d["odometry_input"], d["heartbeat"])
     d = take(sections.get("sim"), "sim", {"misbehave": (dict, {}), "heartbeat_period_ms": (int, 50),
-                                          "position_start_turns": (float, 0.0)}, p)
+                                          "position_start_turns": (float, 0.0),
+                                          "localisation_heartbeat": (str, "wmr"),
+                                          "pose_counter_start": (int, 0)}, p)
+    p.need("sim.localisation_heartbeat", d["localisation_heartbeat"] in POSE_HEARTBEATS,
+           f"must be one of {', '.join(POSE_HEARTBEATS)}", d["localisation_heartbeat"])
+    p.need("sim.pose_counter_start", 0 <= d["pose_counter_start"] <= 255, "must be 0..255",
+           d["pose_counter_start"])
     for k, v in d["misbehave"].items():
         p.need(f"sim.misbehave.{k}", k in WHEELS, "must name a wheel (left, right)", k)
         p.need(f"sim.misbehave.{k}", isinstance(v, str), "expected a string 'kind' or 'kind@N'", v)
@@ -184,7 +205,8 @@ def load_common(sections: dict[str, Any], p: Problems, max_node_id: int = 127,
     p.need("sim.position_start_turns", math.isfinite(d["position_start_turns"])
            and abs(d["position_start_turns"]) <= 1e6, "must be a finite number of motor turns, "
            "|turns| <= 1e6", d["position_start_turns"])
-    sim = SimConfig(dict(d["misbehave"]), d["heartbeat_period_ms"], d["position_start_turns"])
+    sim = SimConfig(dict(d["misbehave"]), d["heartbeat_period_ms"], d["position_start_turns"],
+                    d["localisation_heartbeat"], d["pose_counter_start"])
     return wheels, pose, sim
 
 

@@ -197,20 +197,29 @@ class LocalisationClient:
     bring-up, its pose frames, the plant-fault frames sent to it."""
 
     def _wait_localisation(self, deadline: float) -> None:
-        """Pose from the bus: the localisation node's heartbeat tells the plant channels."""
+        """Pose from the bus: the localisation node's heartbeat (the project's own tells the
+        plant channels; a CANopen one, its NMT state), or with ``pose.heartbeat = "none"``
+        its pose frames."""
         if not self.use_pose:
             self.plant_channels = frozenset()
             return
+        hb = self.config.pose.heartbeat
+        node = self.config.pose.localisation_node_id
+        if hb == "none":  # its first pose is waited for at the start (a node may send
+            self.plant_channels = frozenset()  # only once the plant runs)
+            return
         self._attach_until(lambda: self.loc_state is not None, deadline,
                            lambda: f"{self.name}: no heartbeat from the localisation node "
-                                   f"{self.config.pose.localisation_node_id} (frame id 0x{self._loc_hb_id:X}, "
-                                   f"pose.source = \"can\") within {self.link.settings.start_timeout_s} s")
+                                   f"{node} (frame id 0x{self._loc_hb_id:X}, pose.heartbeat = "
+                                   f"\"{hb}\"; a node that sends only its pose frames: pose.heartbeat = "
+                                   f"\"none\") within {self.link.settings.start_timeout_s} s")
         self.plant_channels = channels_of(self.loc_state["plant_channels"])
 
     def _initial_pose(self, timeout_s: float) -> tuple[float, float, float]:
         if self.use_pose:
             self._wait(lambda: self._pxy is not None and self._pth is not None, timeout_s,
-                       lambda: f"{self.name}: no pose from the localisation node "
+                       lambda: f"{self.name}: no pose (PoseXY 0x{self._pose_xy_id:X}, PoseTheta "
+                               f"0x{self._pose_th_id:X}) from the localisation node "
                                f"{self.config.pose.localisation_node_id} at the start")
             return self._pxy[0], self._pxy[1], self._pth[0]
         i = self.link.initial
@@ -224,7 +233,15 @@ class LocalisationClient:
         elif fid == self._pose_xy_id:
             self._pxy = decode_pose_xy(data)
         elif fid == self._loc_hb_id:
-            d = decode_localisation_heartbeat(data)
+            hb = self.config.pose.heartbeat
+            if hb == "none":
+                return False  # not ours to read (another node's, counted as unlisted)
+            if hb == "canopen":
+                if len(data) != 1:
+                    raise ValueError(f"CANopen heartbeat: expected 1 byte, got {len(data)}")
+                d = {"nmt_state": data[0], "fault_flags": 0, "plant_channels": 0}
+            else:
+                d = decode_localisation_heartbeat(data)
             self.loc_state = d
             if self._cyclic and d["fault_flags"] & FAULT_PLANT:
                 self.link.fail(f"{self.name}: the localisation node "

@@ -108,6 +108,7 @@ class RealDriveProfile(LocalisationClient, DriveProfile):
         self._pth: tuple | None = None
         self._cycle = 0
         self._last_c: int | None = None
+        self._c0 = 0
         self._expect: int | None = None
         self._tx_wall = 0.0
         #: wall clock: the cycles answered since the cyclic start (by the pose counter where
@@ -234,8 +235,10 @@ class RealDriveProfile(LocalisationClient, DriveProfile):
         self._q = [None, None]
         if self._budget is not None:
             self._budget.reset()
-        # the last pose seen (a simulated bench on its own clock may have stepped already)
-        self._last_c = self._pth[1] if self._pth is not None else 0
+        # the last pose seen (a simulated bench on its own clock may have stepped already);
+        # in lockstep cycle k's pose carries the start's counter + k, wherever a node of
+        # another make starts it
+        self._last_c = self._c0 = self._pth[1] if self._pth is not None else 0
         self._wl = self._wr = None
         self._pxy = self._pth = None
         self._expect = None
@@ -330,7 +333,7 @@ class RealDriveProfile(LocalisationClient, DriveProfile):
         """Called by ``send_cycle`` as the cycle's last frame goes out."""
         self._cycle = c = self._cycle + 1
         if self._lockstep:
-            self._expect = c & 0xFF
+            self._expect = (self._c0 + c) & 0xFF
         self._tx_wall = time.time()
         now = time.monotonic_ns()
         self._prev_tx_ns, self._last_tx_ns = self._last_tx_ns, now
