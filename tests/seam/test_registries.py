@@ -117,7 +117,7 @@ def test_a_registered_link_reaches_every_front_end(toy, tmp_path):
     # the flags it does not declare are refused, naming the links that take them
     code, _, err = run_cli("run", "case1", "--plant", "toy", "--link-config", str(f))
     assert code == 2 and "--link-config: plant 'toy' has no transport" in err
-    assert "--plant can or zenoh" in err
+    assert "--plant can or ros2 or zenoh" in err
     code, _, err = run_cli("run", "case1", "--plant", "toy", "--can-log", str(tmp_path / "x.blf"))
     assert code == 2 and "--can-log: plant 'toy' has no CAN bus to record" in err
 

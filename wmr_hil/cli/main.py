@@ -60,9 +60,8 @@ def cmd_run(args: argparse.Namespace, stop: StopSignals) -> int:
             from wmr_hil.run.telemetry import TelemetryPublisher
             listen = [args.telemetry_listen] if args.telemetry_listen else None
             with stop.interruptible():
-                telemetry = TelemetryPublisher(args.telemetry_config, args.robot_id,
-                                               every_n_ticks=args.telemetry_every, listen=listen,
-                                               transport=args.telemetry)
+                telemetry = TelemetryPublisher(args.telemetry_config, args.robot_id, transport=args.telemetry,
+                                               every_n_ticks=args.telemetry_every, listen=listen)
             print(f"telemetry: {args.telemetry} key '{telemetry.key}' every {args.telemetry_every} "
                   f"ticks; connect to {telemetry.endpoint}", file=sys.stderr)
         res = run_scenario(sc, args.controller, args.plant, plant_options(args), args.record,
@@ -297,10 +296,8 @@ def build_parser(bridges: bool = True) -> argparse.ArgumentParser:
     p.add_argument("--max-plant-lag-ms", type=number(float, gt=0, le=3_600_000), metavar="MS",
                    help="with --realtime: stop when the plant's time (from the drives' or the "
                         "node's feedback) falls this far behind the wall clock (default 200)")
-    p.add_argument("--telemetry", nargs="?", const="zenoh", default=None, metavar="TRANSPORT",
-                   choices=TELEMETRY.names(),
-                   help="publish live state: zenoh (the default; loopback-only session, "
-                        "docs/zenoh.md) or another telemetry sink (ros2: docs/ros2.md)")
+    p.add_argument("--telemetry", nargs="?", const="zenoh", choices=TELEMETRY.names(), metavar="SINK",
+                   help="publish live state: zenoh (default; docs/zenoh.md) or ros2 (docs/ros2.md)")
     p.add_argument("--telemetry-every", type=number(int, ge=1, le=1_000_000), metavar="N",
                    help="with --telemetry: one message every N ticks (default 10)")
     p.add_argument("--telemetry-listen", metavar="ENDPOINT",
