@@ -11,7 +11,15 @@ plant and on the project's FMU. For each plant:
   to a results folder as in real use. ``runs/min`` counts from the first submission to
   the last row (the cluster's start is shown apart; it is paid once per campaign);
 - per-run overhead at 1 worker: (campaign time per run - the run's own time in its
-  worker) / the run's own time. Aims: 2 workers >= 1.8x the sequential loop, overhead <= 5 %.
+  worker) / the run's own time, and against the sequential loop's time per run.
+  Aims (issue 22): 2 workers >= 1.85x the sequential loop, overhead <= 3 %.
+
+Scheduler cost per task: no-op tasks on the same embedded cluster (1 worker), submitted
+as the campaign submits its batches (two in flight); the time per task is what one
+scheduler round trip costs. From it and the measured run time and batch size, the
+extrapolation to 16 and 64 workers: the scheduler, one thread, keeps up while
+W x cost_per_task < batch x run_time; beyond, throughput is capped at
+batch x run_time / cost_per_task workers' worth.
 
 FMU reuse: the slice on the FMU in a sequential loop twice, one kept instance reset
 between runs against a new instance (archive extracted, library loaded, instantiated) for
@@ -82,6 +90,50 @@ def on_cluster(c, workers: int, tmp: Path) -> tuple[object, list[dict]]:
     return o, rows
 
 
+def extrapolate(cost_s: float, run_s: float, batches: list[float]) -> str:
+    """Workers' worth of throughput the one-threaded scheduler allows, per batch size."""
+    lines = []
+    for w in (2, 16, 64):
+        for b in dict.fromkeys(batches):
+            u = w * cost_s / (b * run_s)  # the scheduler's busy fraction
+            eff = min(w, b * run_s / cost_s)
+            lines.append(f"  {w:>2} workers, {b:>4.1f} run(s) per task: scheduler busy {min(u, 1) * 100:5.1f} % "
+                         f"-> at most {eff:5.1f} workers' worth ({eff / w * 100:5.1f} % of linear)")
+    return "\n".join(lines)
+
+
+def _noop(i):
+    return i
+
+
+def scheduler_cost(c, n: int = 200) -> float:
+    """Median per-task time [s] of no-op tasks on an embedded 1-worker cluster with the
+    campaign's settings, two in flight as the campaign keeps them."""
+    from distributed import wait
+
+    from wmr_hil.campaign.execute import _start_cluster
+
+    cluster, client = _start_cluster(c, 1, None, False, 1)
+    try:
+        client.wait_for_workers(1, timeout=60)
+        client.gather(client.map(_noop, range(10), pure=False))  # warm
+        per = []
+        for _ in range(3):
+            t0 = time.perf_counter()
+            futs = []
+            for i in range(n):
+                futs.append(client.submit(_noop, i, pure=False))
+                if len(futs) >= 2:
+                    wait(futs[:1])
+                    futs = futs[1:]
+            wait(futs)
+            per.append((time.perf_counter() - t0) / n)
+        return statistics.median(per)
+    finally:
+        client.close()
+        cluster.close()
+
+
 def instance_cost(c, reuse: bool, times: int) -> float:
     """Median time to get a started FMU link and shut it down again [s]: make (extract,
     load, instantiate) or re-arm, start (reset, parameters, initialise), shutdown."""
@@ -132,6 +184,7 @@ def main() -> int:
     rounds = max(1, min(5, args.rounds))
     print(f"load before: {loadavg()}")
     results = []
+    tasks: dict = {}
     with tempfile.TemporaryDirectory(prefix="bench-campaign-") as d:
         tmp = Path(d)
         for plant in ("reference", "fmu"):
@@ -147,6 +200,7 @@ def main() -> int:
                     got.setdefault(f"{w} worker{'s' if w > 1 else ''}", []).append(
                         (o.elapsed_s, o.cluster_start_s, o.running_s,
                          statistics.fmean(x["wall_s"] for x in rows)))
+                    tasks.setdefault(plant, {}).setdefault(w, []).append(o.tasks)
             for mode, vals in got.items():  # the round with the median running time
                 total, start, running, own = sorted(vals, key=lambda v: v[2])[len(vals) // 2]
                 results.append((plant, mode, n, total, start, running, own))
@@ -156,6 +210,7 @@ def main() -> int:
               f"{'running [s]':>11} {'runs/min':>8} {'x seq':>6} {'own run [ms]':>12} {'overhead/run':>13}")
         base = {}
         aims = []
+        run_s: dict = {}
         for plant, mode, runs, total, start, running, own in results:
             rate = runs / running * 60
             if mode == "sequential":
@@ -166,15 +221,25 @@ def main() -> int:
                   f"{running:>11.2f} {rate:>8.1f} {rate / base[plant]:>6.2f} {own * 1e3:>12.1f} {over:>13}")
             if mode == "2 workers":
                 x = rate / base[plant]
-                aims.append(f"{plant}: 2 workers {x:.2f}x the sequential loop (aim >= 1.8x: "
-                            f"{'met' if x >= 1.8 else 'missed'})")
+                aims.append(f"{plant}: 2 workers {x:.2f}x the sequential loop (aim >= 1.85x: "
+                            f"{'met' if x >= 1.85 else 'missed'}); tasks for {runs} runs: "
+                            f"{tasks[plant][2]} (1 worker: {tasks[plant][1]})")
             if mode == "1 worker":
                 seq_per = runs / base[plant] * 60 / runs
                 o1, o2 = (per - own) / own * 100, (per - seq_per) / seq_per * 100
                 aims.append(f"{plant}: per-run overhead at 1 worker {o1:+.1f} % of the run's own time in "
-                            f"its worker, {o2:+.1f} % against the sequential loop's run (aim <= 5 %: "
-                            f"{'met' if max(o1, o2) <= 5 else 'missed'})")
+                            f"its worker, {o2:+.1f} % against the sequential loop's run (aim <= 3 %: "
+                            f"{'met' if max(o1, o2) <= 3 else 'missed'})")
+                run_s[plant] = seq_per
         print("\n" + "\n".join(aims))
+        cost = scheduler_cost(campaign_for("reference", n, tmp))
+        rs = run_s["reference"]
+        batch = n / statistics.median(tasks["reference"][2])
+        print(f"\nscheduler cost per task (no-op tasks, 1 worker, two in flight, median of 3 x 200): "
+              f"{cost * 1e3:.2f} ms; a run here {rs * 1e3:.0f} ms; this slice's tasks carried {batch:.1f} "
+              f"runs on average (a long campaign's: up to batch_target_s / run time = "
+              f"{min(64, round(2.0 / rs))}); extrapolated:")
+        print(extrapolate(cost, rs, [1.0, batch, float(min(64, max(1, round(2.0 / rs))))]))
         c = campaign_for("fmu", n, tmp)
         fmu_reuse(c, n, rounds)
     print(f"\nload after: {loadavg()}")

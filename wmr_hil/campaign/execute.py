@@ -161,8 +161,13 @@ def _start_cluster(campaign: Any, workers: int | None, scheduler: str | None, da
 
 
 def worker_version() -> str:
-    """Run on each worker: the wmr-hil it imports (a worker without it cannot run a variant)."""
+    """Run on each worker: the wmr-hil it imports (a worker without it cannot run a
+    variant). It imports what a run needs, too, so that this one-off cost of each worker
+    falls in the cluster's start, not in its first run."""
     from wmr_hil import __version__
+    import wmr_hil.campaign.task  # noqa: F401
+    import wmr_hil.run.runner  # noqa: F401
+    import wmr_hil.campaign.variants  # noqa: F401
 
     return __version__
 
@@ -245,7 +250,6 @@ def _execute(campaign: Any, store: ResultStore, pending: list[dict[str, Any]], o
             except TimeoutError:
                 print(f"warning: {len(client.scheduler_info()['workers'])} of {expected} workers joined "
                       f"within {c.worker_start_timeout_s:g} s; going on with those", file=stream)
-        outcome.cluster_start_s = time.monotonic() - t0
         info = client.scheduler_info(n_workers=-1)
         joined = set(info.get("workers", {}))
         outcome.workers = len(joined)
@@ -269,6 +273,8 @@ def _execute(campaign: Any, store: ResultStore, pending: list[dict[str, Any]], o
             outcome.missing = len(pending)
             return outcome
         t_run = time.monotonic()
+        # the cluster's start: workers joined, checked, their imports done (once per campaign)
+        outcome.cluster_start_s = t_run - t0
         bar = Progress(len(pending), stream=stream, enabled=progress)
 
         def on_row(row: dict[str, Any]) -> None:
