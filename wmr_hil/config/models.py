@@ -272,6 +272,9 @@ class IsolationModel(BaseModel):
     hold_s: Pos = 0.02
     #: a wheel is isolated when its residual is this many times the other's
     ratio: Annotated[float, Field(gt=1)] = 3.0
+    #: wheels differing by more than this (but less than ``ratio``): "ambiguous", with the
+    #: candidates (None: everything under ``ratio`` is "both", the default)
+    both_ratio: Annotated[float, Field(gt=1)] | None = None
 
 
 class ScenarioModel(BaseModel):

@@ -21,7 +21,7 @@ from wmr_hil.config.inputs import read_toml
 from wmr_hil.control.params import InitialState, RobotParams
 from wmr_hil.seam.faults import check_spec
 from wmr_hil.resources import configs_dir
-from wmr_hil.sensing.spec import check_against_rate, estimator_spec, sensor_spec
+from wmr_hil.sensing.spec import assumed_spec, check_against_rate, estimator_spec, sensor_spec
 
 
 def load_robot(path: str | Path) -> RobotParams:
@@ -103,6 +103,8 @@ class Scenario:
         #: the sensor model (ideal: none) and the estimator every fused controller runs;
         #: sensors are seeded like the faults (seed * 1000 + 500 unless set)
         self.sensors, _ = sensor_spec(model.sensors, base + 500)
+        #: the sensor model the estimator and detector assume ([sensors.model]; else the truth)
+        self.sensors_assumed, _ = assumed_spec(model.sensors, self.sensors)
         self.estimator = estimator_spec(model.estimator)
 
     def with_sensors(self, preset_name: str) -> "Scenario":
@@ -111,6 +113,7 @@ class Scenario:
         from wmr_hil.sensing.sensors import preset
         sc = copy.copy(self)
         sc.sensors = preset(preset_name).with_seed(self.sensors.seed)
+        sc.sensors_assumed = sc.sensors  # a preset by name: its datasheet is the truth
         probs = check_against_rate(sc.sensors, sc.estimator, self.model.control_rate_hz)
         if probs:
             raise ConfigError(probs, source=self.path.name)
@@ -233,6 +236,9 @@ def scenario_problems(raw: dict[str, Any]) -> tuple[ScenarioModel | None, list[s
     if model is not None:
         sens, probs = sensor_spec(model.sensors, model.seed * 1000 + 500)
         problems += probs
+        if not probs:
+            probs = assumed_spec(model.sensors, sens)[1]
+            problems += probs
         if not probs:
             problems += check_against_rate(sens, estimator_spec(model.estimator),
                                            model.control_rate_hz)

@@ -97,7 +97,8 @@ def build_controller(sc: Any, spec: ControllerSpec, layer: Any) -> Controller:
         return FusedController(spec, sc.trajectory, sc.dt_s, None, None, truth)
     if not uses_estimator(sc, spec):
         return Controller(spec, sc.trajectory, sc.dt_s)
-    return make_fused(spec, sc.trajectory, sc.dt_s, sc.estimator, sc.sensors, sc.initial, truth)
+    return make_fused(spec, sc.trajectory, sc.dt_s, sc.estimator, sc.sensors, sc.initial, truth,
+                      getattr(sc, "sensors_assumed", None))
 
 
 def estimator_meta(sc: Any, ctrl: Any) -> dict[str, Any] | None:
@@ -142,6 +143,8 @@ def detection_result(sc: Any, ctrl: Any, res: Any) -> None:
         obs["estimator_counts"] = {"poses": est.n_pose, "gyro": est.n_gyro,
                                    "poses_rejected": est.n_rejected,
                                    "poses_too_old": est.n_too_old}
+        if hasattr(est, "calibration_report"):
+            obs["odometry_calibration"] = calibration_result(sc, est)
         gyro_thr = det.cal.threshold.get("gyro")
         obs["encoder_bias_detectable_radps"] = (
             min_detectable_wheel_bias(gyro_thr, est.gyro_S, est.r, est.R)
@@ -150,11 +153,59 @@ def detection_result(sc: Any, ctrl: Any, res: Any) -> None:
         obs["detector"] = "threshold"
     if obs.get("fault_detection_time_s") is not None:
         iso = obs.get("isolation_channel")
-        velocity = iso is None or iso.startswith("both wheel speeds")
+        # unsure (ambiguous): the run keeps the fault type of the detection
+        velocity = iso is None or iso.startswith(("both wheel speeds", "ambiguous"))
         # a fault that is not a velocity loss is reported as what the isolator says
         obs["detected_as"] = "velocity loss (Δv, Δω)" if velocity else iso
     else:
         obs["detected_as"] = None
+
+
+#: how close a calibration estimate must stay to the plant's value to count as converged
+CALIBRATION_TOLERANCE = 0.002
+
+
+def calibration_result(sc: Any, est: Any) -> dict[str, Any]:
+    """The estimator's odometry calibration against the plant's robot (the scoring side
+    knows the truth; the estimator never sees it): each estimate's error, and the time
+    after which it stays within CALIBRATION_TOLERANCE (None: not by the end), also for
+    the two combinations a constant-curvature path observes (v and omega at the run's
+    mean wheel speeds)."""
+    rep = est.calibration_report(max_rows=10 ** 9)
+    pr = getattr(sc, "plant_robot", None)
+    rb = plant_robot(sc)
+    true = {"wheel_radius_left_m": pr.wheel_radius_left_m if pr else rb.wheel_radius_m,
+            "wheel_radius_right_m": pr.wheel_radius_right_m if pr else rb.wheel_radius_m,
+            "half_track_m": rb.half_track_m}
+    cols = rep["trace_columns"]
+    rows = rep["trace"]
+    ul, ur = rep["mean_rim_speeds_mps"] or (1.0, 1.0)
+    r, R = est.r, est.R
+
+    def combos(rl: float, rr: float, hr: float) -> tuple[float, float]:
+        # v and omega for model rim speeds ul, ur (u = r w): wheels rl, rr, half track hr
+        return (rl * ul + rr * ur) / (2 * r), (rl * ul - rr * ur) / (2 * r * hr)
+
+    tv, tw = combos(true["wheel_radius_left_m"], true["wheel_radius_right_m"], true["half_track_m"])
+    errors: dict[str, list[float]] = {k: [] for k in (*true, "v_scale", "omega_scale")}
+    for row in rows:
+        d = dict(zip(cols, row))
+        for k, v in true.items():
+            errors[k].append(abs(d[k] / v - 1.0))
+        ev, ew = combos(d["wheel_radius_left_m"], d["wheel_radius_right_m"], d["half_track_m"])
+        errors["v_scale"].append(abs(ev / tv - 1.0) if tv else 0.0)
+        errors["omega_scale"].append(abs(ew / tw - 1.0) if tw else 0.0)
+    conv = {}
+    for k, errs in errors.items():
+        t_in = None
+        for row, e in zip(rows, errs):
+            if e > CALIBRATION_TOLERANCE:
+                t_in = None
+            elif t_in is None:
+                t_in = row[0]
+        conv[k] = {"final_error_frac": errs[-1] if errs else None, "converged_s": t_in}
+    rep = est.calibration_report()
+    return {**rep, "plant": true, "tolerance_frac": CALIBRATION_TOLERANCE, "convergence": conv}
 
 
 #: per detecting controller in the ``compare`` JSON (None for the others)

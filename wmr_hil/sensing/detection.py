@@ -152,6 +152,7 @@ def calibrate(spec: Any, sensors: Any, control_rate_hz: float) -> Calibration:
         pose, p_out = 0.0, 0.0
     else:
         pose, p_out = min(sensors.pose.rate_hz, control_rate_hz), sensors.pose.outlier_probability
+        p_out = max(p_out, spec.outlier_probability_floor)
     return Calibration(spec.false_alarms_per_hour, gyro, pose, spec.fault_states, p_out)
 
 
@@ -162,17 +163,26 @@ class Detector:
 
     __slots__ = ("cal", "h_gyro", "h_pose", "h_fault", "run", "hold", "_pose_hits",
                  "episodes", "_open", "_last_hit", "alarm", "first_by", "counts", "peak",
-                 "n", "tail", "_tail_levels", "modes", "_mode_on")
+                 "n", "tail", "_tail_levels", "modes", "_mode_on", "_warm_until",
+                 "_h_final")
 
     #: the tail check: how often each statistic exceeds its chi^2 quantile at these alpha
     TAIL_ALPHAS = (1e-2, 1e-3, 1e-4)
 
-    def __init__(self, calibration: Calibration, hold_s: float = 0.5):
+    def __init__(self, calibration: Calibration, hold_s: float = 0.5, warmup_s: float = 0.0,
+                 margin: float = 1.0):
         self.cal = calibration
         th = calibration.threshold
         self.h_gyro = th.get("gyro", _INF)
         self.h_pose = th.get("pose", _INF)
         self.h_fault = th.get("fault", _INF)
+        #: while the noise adaptation learns (adaptive_noise), the thresholds allow
+        #: ``margin`` times the assumed sigma (statistics ``margin^2`` times larger)
+        self._warm_until = warmup_s if warmup_s > 0.0 else -_INF
+        self._h_final = (self.h_gyro, self.h_pose, self.h_fault)
+        if warmup_s > 0.0:
+            k = margin * margin
+            self.h_gyro, self.h_pose, self.h_fault = (h * k for h in self._h_final)
         self.run = calibration.pose_run
         self.hold = hold_s
         self._pose_hits = 0
@@ -217,6 +227,9 @@ class Detector:
 
     def update(self, t: float, est: Any) -> bool:
         """One tick: ``est`` is the :class:`~wmr_hil.sensing.estimator.PoseEstimator` after its step."""
+        if t >= self._warm_until and self._warm_until > -_INF:
+            self.h_gyro, self.h_pose, self.h_fault = self._h_final
+            self._warm_until = -_INF
         hit = None
         g = est.gyro_nis
         if g is not None:

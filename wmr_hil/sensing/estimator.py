@@ -22,9 +22,8 @@ the pose (``z = [x, y, theta]``, heading innovation wrapped). Process noise ente
 q_bias, q_dv_rate). Measurement noise comes from the sensor model (pose sigmas; gyro sigma plus the
 encoders' quantisation over the gyro interval).
 
-Cost: per tick only the state and the transition's seven non-trivial entries are
-propagated (hand-expanded on plain floats); the covariance is propagated with that
-accumulated transition only when a measurement is fused (the gyro's or the pose's rate).
+Cost: per tick only the state and the transition's non-trivial entries are propagated
+(hand-expanded); the covariance only when a measurement is fused.
 
 Latency: buffering and replay, as robot_localization does it. Every tick's inputs and the
 filter's state after the tick are kept for ``history_s``; a pose stamped ``s`` (the time
@@ -43,13 +42,14 @@ from typing import Any
 from wmr_hil.sensing.spec import EstimatorSpec  # noqa: F401 (the estimator's settings)
 
 from wmr_hil.sensing.ekf import IA, IB, IT, IV, IW, IX, IY, N, _R, CovarianceAlgebra  # noqa: F401
+from wmr_hil.sensing.adaptive import AdaptiveNoise
 
 _TWO_PI = 2.0 * math.pi
 _PI = math.pi
 _INF = math.inf
 
 
-class PoseEstimator(CovarianceAlgebra):
+class PoseEstimator(AdaptiveNoise, CovarianceAlgebra):
     """EKF with buffered replay. ``step(reading, t, dt)`` once per control tick."""
 
     def __init__(self, spec: EstimatorSpec, sensors: Any, robot: Any, dt_s: float,
@@ -85,14 +85,21 @@ class PoseEstimator(CovarianceAlgebra):
             self._enc_q2 = 2.0 * per_wheel * (self.r / (2.0 * self.R)) ** 2
         fs = 1.0 if self.fault_states else 0.0
         gs = 1.0 if self.has_gyro and known_bias is None else 0.0
+        walk = gyro.bias_walk_radps_per_sqrt_s if gyro is not None else 0.0
+        # a drifting gyro (the datasheet's bias instability) adds its walk to the bias's
+        q_bias = spec.q_bias_rad2ps3 + walk * walk if walk > 0.0 else spec.q_bias_rad2ps3
+        self.adaptive, self.lam_pose, self.lam_gyro = spec.adaptive_noise, 1.0, 1.0  # adaptive.py
+        w = spec.adapt_window_s
+        self._g_pose = 1.0 / max(1.0, (pose.rate_hz if pose is not None else 1.0 / dt_s) * w)
+        self._g_gyro = 1.0 / max(1.0, (gyro.rate_hz if gyro is not None else 1.0) * w)
         self._q_nominal = (spec.q_xy_m2ps, spec.q_xy_m2ps, spec.q_theta_rad2ps,
                            fs * spec.q_dv_m2ps3, fs * spec.q_dw_rad2ps3,
-                           gs * spec.q_bias_rad2ps3, fs * spec.q_dv_rate_m2ps5)
+                           gs * q_bias, fs * spec.q_dv_rate_m2ps5)
         qxy, qth = ((spec.q_xy_m2ps, spec.q_theta_rad2ps) if self.fault_states
                     else (spec.q_xy_fault_m2ps, spec.q_theta_fault_rad2ps))
         self._q_fault = (qxy, qxy, qth,
                          fs * spec.q_dv_fault_m2ps3, fs * spec.q_dw_fault_rad2ps3,
-                         gs * spec.q_bias_rad2ps3, fs * spec.q_dv_rate_fault_m2ps5)
+                         gs * q_bias, fs * spec.q_dv_rate_fault_m2ps5)
         self.q = self._q_nominal
         #: a fault has been declared (agile fault states)
         self.fault_mode = False
@@ -238,8 +245,11 @@ class PoseEstimator(CovarianceAlgebra):
         self._flush()
         P = self.P
         ph = [P[N * i + IB] - P[N * i + IW] for i in _R]
-        S = ph[5] - ph[4] + self.gyro_var + self._enc_q2 / (span * span)
+        # lam_gyro is 1.0 unless adaptive_noise (x * 1.0 == x: the matched case unchanged)
+        S = ph[5] - ph[4] + self.lam_gyro * self.gyro_var + self._enc_q2 / (span * span)
         nu = z - (w_mean - self.dw + self.b)
+        if self.adaptive and live and not self.fault_mode:
+            self._adapt_gyro(nu * nu, S)
         self._correct(ph, S, nu)
         self._Pt = tuple(self.P)
         if live:
@@ -254,12 +264,13 @@ class PoseEstimator(CovarianceAlgebra):
         self._flush()
         P = self.P
         # S = P[0:3, 0:3] + R, inverted by hand (symmetric 3x3)
-        a = P[0] + self.r_xy
+        r_xy, r_th = self.r_xy * self.lam_pose, self.r_th * self.lam_pose  # lam: 1.0 unless adaptive
+        a = P[0] + r_xy
         b = P[1]
         c = P[2]
-        d = P[N + 1] + self.r_xy
+        d = P[N + 1] + r_xy
         e = P[N + 2]
-        f = P[2 * N + 2] + self.r_th
+        f = P[2 * N + 2] + r_th
         A = d * f - e * e
         B = c * e - b * f
         C = b * e - c * d
@@ -277,6 +288,8 @@ class PoseEstimator(CovarianceAlgebra):
         wy = s01 * nx + s11 * ny + s12 * nt
         wt = s02 * nx + s12 * ny + s22 * nt
         nis = nx * wx + ny * wy + nt * wt
+        if self.adaptive and not (self.replaying or self.fault_mode or nis > self.spec.gate_chi2):
+            self._adapt_pose(nis, P[0] + P[N + 1] + P[2 * N + 2], 2.0 * r_xy + r_th)
         if nis > self.spec.gate_chi2 and self._rejects < self.spec.gate_max_rejects:
             self._rejects += 1
             self.n_rejected += 1

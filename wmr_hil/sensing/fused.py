@@ -193,16 +193,29 @@ class FusedController(Controller):
 
 def make_fused(spec: ControllerSpec, trajectory: Trajectory, dt_s: float,
                est_spec: EstimatorSpec, sensors: Any, initial: Any,
-               truth: Any = None) -> FusedController:
+               truth: Any = None, assumed: Any = None) -> FusedController:
     """A fused controller with its own estimator (and detector, if it estimates faults).
-    The oracle's estimator is told the true faults instead of estimating them."""
+    ``sensors``: the simulated sensors; ``assumed``: the sensor model the estimator and
+    detector are given ([sensors.model]; default: the simulated ones). The oracle's
+    estimator is told the true faults and the true sensors instead (a drifting gyro's
+    bias it estimates, as the others do)."""
     known_bias = None
+    model = sensors if assumed is None else assumed
     if spec.source == "truth":
         from dataclasses import replace
-        est_spec = replace(est_spec, fault_states=False)
-        known_bias = truth.gyro_bias_radps if truth is not None else 0.0
-    est = PoseEstimator(est_spec, sensors, spec.model, dt_s, initial, known_bias)
+        est_spec = replace(est_spec, fault_states=False, calibrate=False)
+        model = sensors
+        g = getattr(sensors, "gyro", None)
+        if g is None or not g.bias_walk_radps_per_sqrt_s > 0:
+            known_bias = truth.gyro_bias_radps if truth is not None else 0.0
+    if est_spec.calibrate and spec.source != "truth":
+        from wmr_hil.sensing.calibration import CalibratingEstimator
+        est = CalibratingEstimator(est_spec, model, spec.model, dt_s, initial, known_bias)
+    else:
+        est = PoseEstimator(est_spec, model, spec.model, dt_s, initial, known_bias)
     det = None
     if spec.source != "truth":
-        det = Detector(calibrate(est_spec, sensors, 1.0 / dt_s))
+        warm = est_spec.adapt_window_s if est_spec.adaptive_noise else 0.0
+        det = Detector(calibrate(est_spec, model, 1.0 / dt_s), warmup_s=warm,
+                       margin=est_spec.noise_margin)
     return FusedController(spec, trajectory, dt_s, est, det, truth)

@@ -29,6 +29,12 @@ Only the span after the evaluation start (the start-up transient) is considered,
 the transient's own model error would otherwise flag. Velocity isolation cannot tell a
 slipping wheel from a biased encoder: both break the same kinematic relation; the
 report says "left wheel speed (slip or encoder)".
+
+When it cannot tell (issue 24, ``[isolation] both_ratio``): a residual whose wheels
+differ by more than ``both_ratio`` but less than ``ratio`` is neither one wheel's nor
+clearly both; it is reported as ``ambiguous`` with its candidates, and the run keeps the
+fault type of the detection. Without ``both_ratio`` (the default) everything under
+``ratio`` is "both", as before.
 """
 
 from __future__ import annotations
@@ -37,14 +43,23 @@ from wmr_hil.control.kinematics import wheels_from_body
 from wmr_hil.control.params import RobotParams
 
 
+#: what a velocity residual says, by which wheel it is on
+VELOCITY_CHANNELS = {"left": "left wheel speed (slip or encoder)",
+                     "right": "right wheel speed (slip or encoder)",
+                     "both": "both wheel speeds (body velocity)",
+                     "ambiguous": "ambiguous (one wheel or both: the residual cannot tell)"}
+
+
 class Isolator:
     __slots__ = ("r", "R", "m", "I", "t0", "thr_w", "thr_tau", "rel_tau", "hold", "ratio",
                  "_since_v", "_since_t", "velocity", "torque", "_cand_v", "_cand_t",
-                 "b", "tc", "ws2", "rel_f")
+                 "b", "tc", "ws2", "rel_f", "both_ratio")
 
     def __init__(self, model: RobotParams, t0_s: float, wheel_threshold_radps: float = 0.3,
                  torque_threshold_nm: float = 0.05, hold_s: float = 0.02, ratio: float = 3.0,
-                 torque_rel_threshold: float = 0.35, friction_rel_threshold: float = 0.25):
+                 torque_rel_threshold: float = 0.35, friction_rel_threshold: float = 0.25,
+                 both_ratio: float | None = None):
+        self.both_ratio = both_ratio
         self.r, self.R = model.wheel_radius_m, model.half_track_m
         self.m, self.I = model.mass_kg, model.inertia_kgm2
         # the friction the model expects (the plant's smooth Coulomb sign, wmr_hil/seam/reference.py)
@@ -68,6 +83,8 @@ class Isolator:
             return "left"
         if b >= self.ratio * a:
             return "right"
+        if self.both_ratio is not None and max(a, b) > self.both_ratio * min(a, b):
+            return "ambiguous"
         return "both"
 
     def friction(self, w: float) -> float:
@@ -85,10 +102,12 @@ class Isolator:
                 if self._since_v is None or which != self._cand_v:
                     self._since_v, self._cand_v = t, which
                 elif t - self._since_v >= self.hold:
-                    self.velocity = {"channel": f"{which} wheel speed (slip or encoder)"
-                                     if which != "both" else "both wheel speeds (body velocity)",
+                    self.velocity = {"channel": VELOCITY_CHANNELS[which],
                                      "wheel": which, "time_s": self._since_v,
                                      "residual_radps": [dl, dr]}
+                    if which == "ambiguous":
+                        self.velocity["candidates"] = [VELOCITY_CHANNELS["both"],
+                                                       VELOCITY_CHANNELS["left" if abs(dl) > abs(dr) else "right"]]
             else:
                 self._since_v = None
         if self.torque is None:
@@ -125,4 +144,5 @@ class Isolator:
                     key=lambda x: x["time_s"], default=None)
         return {"isolation_channel": first["channel"] if first else None,
                 "isolation_time_s": first["time_s"] if first else None,
+                "isolation_candidates": first.get("candidates") if first else None,
                 "isolation_velocity": self.velocity, "isolation_torque": self.torque}

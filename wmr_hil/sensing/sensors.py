@@ -18,11 +18,13 @@ controller (scenario content, not faults; the fault layer still adds its faults 
   not accumulated).
 - **Gyro** (optional): at ``rate_hz``, the mean true yaw rate over its sample interval
   (the heading increment over the interval divided by it, as an IMU's delta-angle
-  output gives it) plus a constant ``bias_radps`` and Gaussian noise ``sigma_radps``.
+  output gives it) plus a bias ``bias_radps`` and Gaussian noise ``sigma_radps``; with
+  ``bias_walk_radps_per_sqrt_s`` the bias drifts as a random walk (a step of sigma
+  ``walk sqrt(T)`` per sample interval T, its own seeded stream).
 
 Presets by name: ``ideal`` (today's perfect sensing: the true state every tick, no
 sensor model in the loop at all, so results are the same bit for bit), ``mocap``,
-``lidar``, ``odometry_only``. Every random stream is seeded (``seed``), like the faults.
+``lidar``, ``lidar_coarse``, ``odometry_only``. Every random stream is seeded (``seed``), like the faults.
 """
 
 from __future__ import annotations
@@ -75,7 +77,10 @@ class EncoderSpec:
 class GyroSpec:
     rate_hz: float
     sigma_radps: float = 0.0
+    #: the bias at t = 0
     bias_radps: float = 0.0
+    #: drift: the bias is a random walk with this density [rad/s per sqrt(s)] (0: constant)
+    bias_walk_radps_per_sqrt_s: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -128,6 +133,9 @@ PRESETS: dict[str, SensorSpec] = {
                         ENCODERS_16BIT, MEMS_GYRO, ideal=False),
     "lidar": SensorSpec("lidar", PoseSourceSpec(20.0, 0.030, 0.01, math.radians(1.0)),
                         ENCODERS_16BIT, MEMS_GYRO, ideal=False),
+    # a coarse scan matcher: 2 cm / 3 deg at 10 Hz, 100 ms late (issue 24)
+    "lidar_coarse": SensorSpec("lidar_coarse", PoseSourceSpec(10.0, 0.100, 0.02, math.radians(3.0)),
+                               ENCODERS_16BIT, MEMS_GYRO, ideal=False),
     "odometry_only": SensorSpec("odometry_only", None, ENCODERS_16BIT, None, ideal=False),
 }
 
@@ -149,7 +157,7 @@ class SensorModel:
                  "_next_pose", "_pose_period", "_latency", "_queue", "_pose",
                  "_phi_l", "_phi_r", "_c_l", "_c_r", "_prev", "_cpr", "_k_enc",
                  "_next_gyro", "_gyro_period", "_gyro_th0", "_gyro_t0", "_gyro", "_eps",
-                 "_initial_pose", "_last_wheels", "_kin")
+                 "_initial_pose", "_last_wheels", "_kin", "_rng_drift", "_bias")
 
     def __init__(self, spec: SensorSpec, robot: RobotParams, dt_s: float):
         self.spec = spec
@@ -178,6 +186,9 @@ class SensorModel:
         self._gyro_th0 = 0.0
         self._gyro_t0 = 0.0
         self._gyro = (0.0, -math.inf)
+        self._rng_drift = random.Random(base)  # base + 0: unused by the other streams
+        #: the gyro's bias now (drifting with bias_walk_radps_per_sqrt_s)
+        self._bias = g.bias_radps if g is not None else 0.0
         self._initial_pose = (0.0, 0.0, 0.0)
         self._last_wheels = (0.0, 0.0)
 
@@ -250,11 +261,17 @@ class SensorModel:
             period = self._gyro_period
             # the heading increment, wrapped: a plant may report its heading wrapped
             dth = (m.theta_rad - self._gyro_th0 + math.pi) % _TWO_PI - math.pi
-            rate = dth / (t - self._gyro_t0)
+            span = t - self._gyro_t0
+            rate = dth / span
             self._gyro_th0 = m.theta_rad
             self._gyro_t0 = t
             rng = self._rng_gyro
-            z = rate + g.bias_radps + (rng.gauss(0.0, g.sigma_radps) if g.sigma_radps > 0 else 0.0)
+            if g.bias_walk_radps_per_sqrt_s > 0:
+                self._bias += self._rng_drift.gauss(
+                    0.0, g.bias_walk_radps_per_sqrt_s * math.sqrt(span))
+                z = rate + self._bias + (rng.gauss(0.0, g.sigma_radps) if g.sigma_radps > 0 else 0.0)
+            else:
+                z = rate + g.bias_radps + (rng.gauss(0.0, g.sigma_radps) if g.sigma_radps > 0 else 0.0)
             self._gyro = (z, t)
             while self._next_gyro <= t + eps:
                 self._next_gyro += period

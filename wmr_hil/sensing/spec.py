@@ -13,6 +13,10 @@ latency_s = 0.05          # rate_hz, latency_s, sigma_xy_m, sigma_theta_rad,
 [sensors.encoders]        # counts_per_rev (0: ideal), noise_counts
 [sensors.gyro]            # rate_hz, sigma_radps, bias_radps; enabled = false: no gyro
 
+[sensors.model]           # optional: what the estimator and detector assume (the datasheet):
+[sensors.model.pose]      # the preset's values, these tables override them; may differ
+sigma_xy_m = 0.01         # from the simulated truth above. Absent: the truth (matched).
+
 [estimator]               # any field of wmr_hil.sensing.estimator.EstimatorSpec, e.g.
 false_alarms_per_hour = 0.01
 ```
@@ -85,6 +89,23 @@ class EstimatorSpec:
     history_s: float = 0.25
     #: detection: target false-alarm rate of the statistical test [per hour]
     false_alarms_per_hour: float = 0.01
+    #: innovation-based noise adaptation (issue 24): the pose's and the gyro's measurement
+    #: variances are scaled by a factor that follows their NIS (an exponential average
+    #: over ``adapt_window_s``), so a datasheet sigma off by 2x is learnt; while the first
+    #: window lasts the detector's thresholds allow ``noise_margin`` times the sigma
+    adaptive_noise: bool = False
+    adapt_window_s: float = 10.0
+    noise_margin: float = 2.0
+    #: the detector budgets for pose outliers at no less than this rate, whatever the
+    #: sensor model says (a scan matcher's occasional wrong match)
+    outlier_probability_floor: float = 0.0
+    #: online odometry calibration (wmr_hil/sensing/calibration.py): the wheel radii and
+    #: the track as states, prior sigma as a fraction of the robot file's values
+    calibrate: bool = False
+    calib_radius_sigma_frac: float = 0.03
+    calib_track_sigma_frac: float = 0.03
+    #: how fast they may drift [fraction^2 / s] (0: constants)
+    q_calib_frac2ps: float = 0.0
 
 
 def _strict() -> ConfigDict:
@@ -115,6 +136,14 @@ GyroModel = _overrides_of(GyroSpec, "GyroModel", {"rate_hz": Pos, "bias_radps": 
                           enabled=True)
 
 
+class AssumedModel(BaseModel):
+    """[sensors.model]: the sensor model the estimator and the detector are given."""
+    model_config = _strict()
+    pose: PoseModel | None = None
+    encoders: EncodersModel | None = None
+    gyro: GyroModel | None = None
+
+
 class SensorsModel(BaseModel):
     model_config = _strict()
     preset: str | None = None
@@ -122,6 +151,7 @@ class SensorsModel(BaseModel):
     pose: PoseModel | None = None
     encoders: EncodersModel | None = None
     gyro: GyroModel | None = None
+    model: AssumedModel | None = None
 
 
 def _est_fields() -> dict[str, Any]:
@@ -192,6 +222,37 @@ def sensor_spec(model: SensorsModel | None, default_seed: int) -> tuple[SensorSp
     spec = SensorSpec(name, pose, enc if enc is not None else EncoderSpec(), gyro, seed,
                       ideal=False)
     return spec, problems
+
+
+def assumed_spec(model: SensorsModel | None, truth: SensorSpec) -> tuple[SensorSpec, list[str]]:
+    """The sensor model the estimator and detector use: without [sensors.model] the
+    simulated sensors themselves (matched, as before); with it, the preset's datasheet
+    values (not the scenario's overrides of the truth) with the table's overrides."""
+    problems: list[str] = []
+    if model is None or model.model is None or truth.ideal:
+        if model is not None and model.model is not None:
+            problems.append("sensors.model: ideal sensing has no sensor model to assume")
+        return truth, problems
+    m = model.model
+    sheet = PRESETS.get(model.preset) if model.preset else None
+    if sheet is None:
+        sheet = truth
+    pose = sheet.pose
+    if m.pose is not None and not m.pose.enabled:
+        pose = None
+    else:
+        pose = _over(pose, m.pose, PoseSourceSpec, "sensors.model.pose", problems)
+    enc = _over(sheet.encoders, m.encoders, EncoderSpec, "sensors.model.encoders", problems)
+    gyro = sheet.gyro
+    if m.gyro is not None and not m.gyro.enabled:
+        gyro = None
+    else:
+        gyro = _over(gyro, m.gyro, GyroSpec, "sensors.model.gyro", problems)
+    if (pose is None) != (truth.pose is None) or (gyro is None) != (truth.gyro is None):
+        problems.append("sensors.model: must have the same sensors as the robot (a pose "
+                        "source and a gyro where [sensors] has them), it differs in what exists")
+    return SensorSpec(f"{truth.name} (assumed)", pose, enc if enc is not None else EncoderSpec(),
+                      gyro, truth.seed, ideal=False), problems
 
 
 def estimator_spec(model: BaseModel | None) -> EstimatorSpec:
