@@ -20,7 +20,7 @@ from wmr_hil.run.recording import FORMATS, Recorder, recording_name
 from wmr_hil.run.sensing import (DETECTION_KEYS, build_controller, check_controller, check_plant,
                           default_controllers,
                           detection_result, estimator_meta, oracle_ratios, plant_robot,
-                          sensor_model)
+                          record_calibration, sensor_model)
 from wmr_hil.seam.plant_robot import WheelRadii
 from wmr_hil.run.stopping import StopSignals
 
@@ -69,6 +69,7 @@ def run_scenario(sc: Scenario, controller: str = "ftc", plant: str = "reference"
         raise
     res.plant, res.realisation = plant_info, realisation
     detection_result(sc, ctrl, res)
+    record_calibration(recorder, res.observer)
     return res
 
 

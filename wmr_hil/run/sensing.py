@@ -208,6 +208,21 @@ def calibration_result(sc: Any, est: Any) -> dict[str, Any]:
     return {**rep, "plant": true, "tolerance_frac": CALIBRATION_TOLERANCE, "convergence": conv}
 
 
+def record_calibration(recorder: Any, obs: dict[str, Any]) -> None:
+    """Beside a recording (``DIR/<name>.csv``): the calibration trace as
+    ``DIR/<name>.calibration.csv`` (one row per second, the estimates and their sigmas)."""
+    cal = obs.get("odometry_calibration")
+    if recorder is None or cal is None:
+        return
+    import csv
+    path = recorder.csv_path.with_name(f"{recorder.name}.calibration.csv")
+    with open(path, "w", encoding="utf-8", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(cal["trace_columns"])
+        w.writerows(cal["trace"])
+    cal["recording"] = path.name
+
+
 #: per detecting controller in the ``compare`` JSON (None for the others)
 DETECTION_KEYS = ("fault_detection_time_s", "detection_delay_s", "false_alarms_per_hour",
                   "missed_detections", "detected_as", "false_alarms",
