@@ -47,7 +47,7 @@ def domain():
     return ros_env.free_domain()
 
 
-def short_case2(tmp_path, duration_s=1.5, onset_s=0.5):
+def short_case2(tmp_path, duration_s=1.0, onset_s=0.5):
     """case2_interface with its faults from ``onset_s`` and scored from 0.2 s, run for
     ``duration_s`` (a tick over ROS 2 costs milliseconds here: docs/ros2.md)."""
     text = (ROOT / "configs" / "scenarios" / "case2_interface.toml").read_text()

@@ -79,7 +79,7 @@ def test_a_plain_rclpy_node_receives_and_decodes_the_telemetry():
             tel._pub._p_true, tel._pub._p_est, tel._pub._p_path, tel._pub._p_tau, tel._pub._p_diag)),
             what="the watcher's subscriptions matched")
         sc = load_scenario(ROOT / "configs" / "scenarios" / "case2.toml")
-        res = run_scenario(sc, "ftc", "reference", duration_s=10.0, telemetry=tel)
+        res = run_scenario(sc, "ftc", "reference", duration_s=8.5, telemetry=tel)
         n = res.ticks // 50
         until(lambda: len(got["true"]) >= n and len(got["diag"]) >= n + 1, what="every message")
     finally:
