@@ -224,7 +224,7 @@ class OdriveProfile(RealDriveProfile):
 
     # -- reporting -------------------------------------------------------------------------
     def schedule(self) -> dict[str, Any]:
-        per = [("Set_Input_Torque left", 4), ("Set_Input_Torque right", 4),
+        per = [("Set_Input_Torque left", 8), ("Set_Input_Torque right", 8),
                ("Get_Encoder_Estimates left", 8), ("Get_Encoder_Estimates right", 8)]
         pose, on_change = self._pose_schedule()
         hz = 1000.0 / self.config.heartbeat_period_ms

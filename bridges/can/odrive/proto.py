@@ -104,23 +104,36 @@ def encode_encoder_estimates(pos_turns: float, vel_turns_s: float) -> bytes:
     return _FF.pack(pos_turns, vel_turns_s)
 
 
+#: Set_Input_Torque and Set_Axis_State go out as ODrive's published CAN Simple DBC lays them
+#: out: DLC 8, the value in bytes 0-3, the rest zero
+_PAD4 = bytes(4)
+
+
 def encode_torque(tau_nm: float) -> bytes:
-    return _F.pack(tau_nm)
+    return _F.pack(tau_nm) + _PAD4
+
+
+def _first4(data: bytes, what: str) -> bytes:
+    """The value of a DLC-8 command (an axis reads bytes 0-3; a 4-byte frame is taken too)."""
+    if len(data) not in (4, 8):
+        raise ValueError(f"{what}: expected 8 bytes (or 4), got {len(data)}")
+    return bytes(data[:4])
 
 
 def decode_torque(data: bytes) -> float:
-    (t,) = _unpack(_F, data, "Set_Input_Torque")
+    (t,) = _F.unpack(_first4(data, "Set_Input_Torque"))
     if not math.isfinite(t):
         raise ValueError(f"Set_Input_Torque: non-finite {t!r}")
     return t
 
 
 def encode_u32(v: int) -> bytes:
-    return _I.pack(v)
+    """Set_Axis_State's payload (DLC 8)."""
+    return _I.pack(v) + _PAD4
 
 
 def decode_u32(data: bytes, what: str) -> int:
-    return _unpack(_I, data, what)[0]
+    return _I.unpack(_first4(data, what))[0]
 
 
 def encode_controller_mode(control: int, input_mode: int) -> bytes:

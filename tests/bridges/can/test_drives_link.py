@@ -315,7 +315,7 @@ def test_odrive_axis_error_is_a_safe_stop_naming_the_bits(tmp_path, fw, bits):
     assert f"odrive drive left (node 0): axis error {bits} in the heartbeat" in str(exc)
     assert 249 <= res.ticks <= 251, res.ticks  # noticed in the answer to the 250th pair
     last = [f for f in frames if f.arbitration_id in (0x0E, 0x2E)][-2:]
-    assert [bytes(f.data) for f in last] == [b"\x00\x00\x00\x00"] * 2
+    assert [bytes(f.data) for f in last] == [bytes(8)] * 2  # 0.0 N m, DLC 8 as published
 
 
 def test_odrive_heartbeat_that_stops_is_a_safe_stop(tmp_path):
@@ -370,7 +370,7 @@ def test_error_frames_and_bus_off_stop_the_run_at_zero_torque(tmp_path, profile,
     if kind == "error_frame":  # bus-off: the controller can no longer transmit at all
         tids = (0x201, 0x202) if profile == "cia402" else (0x0E, 0x2E)
         last = {i: [f for f in frames if f.arbitration_id == i][-1 if profile == "odrive" else -2] for i in tids}
-        assert all(bytes(f.data)[-2 if profile == "cia402" else 0:] in (b"\x00\x00", b"\x00\x00\x00\x00")
+        assert all(bytes(f.data)[-2 if profile == "cia402" else 0:] in (b"\x00\x00", bytes(8))
                    for f in last.values())
 
 
