@@ -119,6 +119,24 @@ def test_a_mixed_results_folder_reads_as_one_table_with_the_declared_types(mixed
         [{k: v for k, v in r.items() if k not in strip} for r in rows]
 
 
+@pytest.mark.slow  # importing dask.dataframe takes seconds
+def test_dask_reads_the_mixed_results_folder_as_one_table(mixed_folder):
+    dd = pytest.importorskip("dask.dataframe")
+    out, rows = mixed_folder
+    df = dd.read_parquet(str(out / "rows")).compute()
+    assert len(df) == 9 and sorted(df["run_id"]) == sorted(r["run_id"] for r in rows)
+    # numpy-backed pandas holds an integer column with nulls as float64 (pandas' own rule) ...
+    assert str(df["detection_delay_s"].dtype) == "float64"
+    ticks = {r["run_id"]: r["ticks"] for r in rows}
+    assert all((ticks[i] is None and t != t) or t == ticks[i] for i, t in zip(df["run_id"], df["ticks"]))
+    # ... and with Arrow-backed columns every declared type comes through as it is
+    typed = dd.read_parquet(str(out / "rows"), dtype_backend="pyarrow")
+    assert str(typed.dtypes["ticks"]) == "int64[pyarrow]" and str(typed.dtypes["completed"]) == "bool[pyarrow]"
+    assert str(typed.dtypes["detection_delay_s"]) == "double[pyarrow]"
+    assert df["isolation_channel"].isna().sum() == sum(r.get("isolation_channel") is None for r in rows)
+    assert sorted(df["status"]) == sorted(r["status"] for r in rows)
+
+
 def test_a_value_that_does_not_fit_its_column_is_kept_aside_not_lost(tmp_path, smoke):
     from wmr_hil.campaign.schema import conform
 
