@@ -241,10 +241,11 @@ class CalibratingEstimator(AdaptiveNoise):
         K = PHt @ Sinv
         if self.fault_mode:
             K[IL:] = 0.0
-            KH_P = K @ PHt.T
-            self.P = self.P - KH_P - KH_P.T + K @ np.linalg.inv(Sinv) @ K.T
-        else:
-            self.P = self.P - K @ PHt.T
+        # the Joseph form (any gain; keeps P symmetric and positive with 10 states of
+        # very different scales, where P - K H P lost it in fault mode)
+        KH_P = K @ PHt.T
+        P = self.P - KH_P - KH_P.T + K @ np.linalg.inv(Sinv) @ K.T
+        self.P = 0.5 * (P + P.T)
         self.s += K @ nu
 
     def _gyro_update(self, t: float, z: float, live: bool) -> None:
