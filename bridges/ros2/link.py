@@ -90,6 +90,8 @@ class Ros2Link(GraphWait, Link):
         self._stderr = None
         self.robot_exit: int | None = None
         self.robot_stats: dict[str, Any] | None = None
+        #: messages received per topic kind (what drives check turns into rates)
+        self.received = {"joint_states": 0, "odometry": 0}
         self.counts = {"tx": 0, "rx": 0, "lost": 0, "stale": 0, "zero_commands": 0}
         self._lock = threading.Lock()
         self.rn: RosNode | None = None
@@ -147,9 +149,11 @@ class Ros2Link(GraphWait, Link):
     def _on_js(self, msg: Any) -> None:
         self._js = msg
         self._js_mono = time.monotonic()
+        self.received["joint_states"] += 1
 
     def _on_odom(self, msg: Any) -> None:
         self._odom = msg
+        self.received["odometry"] += 1
 
     # decoding --------------------------------------------------------------------------
     def _wheels(self, js: Any) -> tuple[float, float]:
@@ -342,6 +346,12 @@ class Ros2Link(GraphWait, Link):
 
     def stats(self) -> dict[str, Any]:
         return {"mode": self.time_mode, **self.counts}
+
+    @classmethod
+    def drives_check(cls, link_config: str | Path, **options: Any) -> tuple[dict[str, Any], list[str]]:
+        """``wmr-hil drives check`` on a ros2 link config (:mod:`.check`)."""
+        from .check import drives_check
+        return drives_check(cls, link_config, **options)
 
     @property
     def robot_pid(self) -> int | None:

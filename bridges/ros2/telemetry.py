@@ -69,7 +69,6 @@ class Ros2TelemetryPublisher:
         self.topics = [f"{self.ns}/odom/true", f"{self.ns}/odom/estimated", f"{self.ns}/reference",
                        f"{self.ns}/wheel_torques", "/diagnostics"]
         try:
-            from geometry_msgs.msg import TransformStamped  # noqa: F401
             from tf2_msgs.msg import TFMessage
             self._p_tf = rn.publisher(TFMessage, "/tf", q)
             self.tf, self.tf_note = True, "/tf published"

@@ -31,6 +31,9 @@ def cmd_drives_check(args: argparse.Namespace) -> int:
     check_input_file(args.link_config, "--link-config")
     if args.json:
         check_output_file(args.json, "--json")
+    ros2 = _ros2_check(args)
+    if ros2 is not None:
+        return ros2
     opts: dict[str, Any] = {"link_config": args.link_config}
     for k in ("interface", "channel", "plant"):
         if getattr(args, k):
@@ -51,6 +54,27 @@ def cmd_drives_check(args: argparse.Namespace) -> int:
         rest = ", ".join(f"{k} {v}" for k, v in d.items() if k != "drive")
         print(f"  {d['drive']}: {rest}")
     print("  all drives brought up, zero torque commanded, stopped")
+    if args.json:
+        with open(args.json, "w", encoding="utf-8") as fh:
+            json.dump(report, fh, indent=2, default=str)
+            fh.write("\n")
+    sys.stdout.flush()
+    return 0
+
+
+def _ros2_check(args: argparse.Namespace) -> int | None:
+    """A ros2 link config (a ``[ros2]`` table): the robot's joints, rates and topics
+    (``Ros2Link.drives_check``, through the link registry); None for any other file."""
+    import tomllib
+    try:
+        with open(args.link_config, "rb") as fh:
+            if "ros2" not in tomllib.load(fh):
+                return None
+    except (OSError, tomllib.TOMLDecodeError):
+        return None
+    from wmr_hil.seam.link import link_class
+    report, lines = link_class("ros2").drives_check(args.link_config)
+    print("\n".join(lines))
     if args.json:
         with open(args.json, "w", encoding="utf-8") as fh:
             json.dump(report, fh, indent=2, default=str)

@@ -248,3 +248,16 @@ def test_a_qos_that_cannot_match_is_refused_naming_topic_and_policy(domain):
     assert "QoS that cannot match" in msg
     assert ("/joint_states: reliability: the link asks reliable, the publisher offers best_effort"
             in msg) and "ros2.qos.joint_states" in msg
+
+
+def test_drives_check_lists_the_joints_rates_and_topics(tmp_path, domain):
+    from conftest import run_cli
+    cfg = _robot_cfg(tmp_path, domain_id=domain)
+    code, out, err = run_cli("drives", "check", "--link-config", str(cfg), "--json", str(tmp_path / "r.json"))
+    print(out, err)
+    assert code == 0, err
+    assert f"ros2 robot on domain {domain} (rmw_fastrtps_cpp)" in out
+    assert "joint left_wheel_joint (left wheel)" in out and "joint right_wheel_joint (right wheel)" in out
+    assert re.search(r"/joint_states: \d+(\.\d)? Hz", out) and re.search(r"/odom: \d+(\.\d)? Hz", out)
+    assert "/wheel_effort_controller/commands [std_msgs/msg/Float64MultiArray]" in out
+    assert "zero effort commanded, stopped" in out
