@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import threading
 import time
 from pathlib import Path
@@ -33,17 +34,32 @@ class _FrameLog:
             channel = n if n is not None and 0 <= n <= 0xFFFF else 1
         self.channel = channel
         self.lock = threading.Lock()
+        #: the latest timestamp written: the log's time never goes backwards
+        self.last_ts = 0.0
+        #: frames whose own stamp was before one already written (logged at that one's time)
+        self.reordered = 0
 
     def tx(self, msg: can.Message) -> None:
-        msg.timestamp = time.time()
         msg.is_rx = False
         msg.channel = self.channel
         with self.lock:
+            msg.timestamp = max(time.time(), self.last_ts)
+            self.last_ts = msg.timestamp
             self.writer.on_message_received(msg)
 
     def rx(self, msg: can.Message) -> None:
+        """A received frame, at its receive time. A sender thread may stamp a frame and be
+        preempted before it is queued (the virtual bus), so stamps can arrive out of order:
+        such a frame is logged at the latest time written (a copy; the profile sees its
+        own stamp)."""
         msg.channel = self.channel
         with self.lock:
+            if msg.timestamp < self.last_ts:
+                self.reordered += 1
+                msg = copy.copy(msg)
+                msg.timestamp = self.last_ts
+            else:
+                self.last_ts = msg.timestamp
             self.writer.on_message_received(msg)
 
     def close(self) -> None:

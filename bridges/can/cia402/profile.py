@@ -262,6 +262,12 @@ class Cia402Profile(Cia402BringUp, RealDriveProfile):
     def reports_position(config: Any) -> bool:
         return bool(config.position)  # 0x6064 in TPDO2, on SYNC
 
+    @classmethod
+    def check_dbc(cls, path: Any) -> dict[str, Any] | None:
+        """``validate``: the DBCs written for this profile's logs (logdecode.py)."""
+        from ..logdecode import check_dbc
+        return check_dbc(path)
+
     def _left_enabled(self, w: int, sw: int) -> None:
         st = co.state_of(sw) if self._valid(sw) else "no 402 state"
         self.link.fail(f"{self._who(w)}: statusword 0x{sw:04X} shows {st}: the drive left "
