@@ -155,6 +155,8 @@ def plot_report(rows: list[dict[str, Any]], manifest: dict[str, Any], out: Path)
     controllers = list(dict.fromkeys(label(r) for r in rows))
     written = []
     size = rep.get("fault_size") or (numeric[0] if numeric else None)
+    from wmr_hil.cli.labels import base_scenarios, field_label  # axes by meaning and unit
+    scen = base_scenarios(manifest)
     if size is not None:
         fig, ax = plt.subplots(figsize=(7, 4.5))
         for c in controllers:
@@ -171,7 +173,7 @@ def plot_report(rows: list[dict[str, Any]], manifest: dict[str, Any], out: Path)
             if len(groups) <= MAX_CATEGORIES:
                 gx = sorted(groups)
                 ax.plot(gx, [np.median(groups[x]) * 1e3 for x in gx], marker="o", label=f"{c} (median)")
-        ax.set_xlabel(size)
+        ax.set_xlabel(field_label(size, scen))
         ax.set_ylabel("detection delay [ms]")
         ax.set_title("Detection delay against fault size (detected runs)")
         if ax.has_data():
@@ -221,8 +223,8 @@ def plot_report(rows: list[dict[str, Any]], manifest: dict[str, Any], out: Path)
                     ax.text(i, j, f"{int(k[j, i])}/{int(nn)}", ha="center", va="center", fontsize=7)
             ax.set_xticks(range(len(xc)), xl, rotation=45, fontsize=7)
             ax.set_yticks(range(len(yc)), yl, fontsize=7)
-            ax.set_xlabel(fx)
-            ax.set_ylabel(fy)
+            ax.set_xlabel(field_label(fx, scen), fontsize=8)
+            ax.set_ylabel(field_label(fy, scen), fontsize=8)
             ax.set_title(c)
         crit = f"completed and {metric} <= {bound:g}" if bound is not None else "completed"
         fig.suptitle(f"Success ({crit})", fontsize=10)
