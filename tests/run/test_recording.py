@@ -106,6 +106,6 @@ def test_run_record_and_plot_cli(tmp_path):
     assert code == 0, err
     pngs = sorted(p.name for p in (tmp_path / "fig").glob("*.png"))
     assert pngs == ["case2_commands.png", "case2_errors.png", "case2_fault_estimates.png",
-                    "case2_trajectory.png"]
+                    "case2_torques.png", "case2_trajectory.png"]
     for p in (tmp_path / "fig").glob("*.png"):
         assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and p.stat().st_size > 10000
