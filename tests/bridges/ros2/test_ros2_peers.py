@@ -181,3 +181,48 @@ def test_a_robot_of_another_make_is_driven_by_config_alone():
     # and the pose by the project's estimator from those wheels: turning to positive yaw
     # (a left wheel faster is positive yaw in the paper's convention)
     assert m.theta_rad > 0 and m.x_m > 0
+
+
+def test_a_planners_path_is_the_reference_the_controller_tracks():
+    """A plain rclpy node latches a nav_msgs/Path: case 2's circle sampled every 0.25 s with
+    its stamps; the project receives it and the ftc controller tracks it on the reference
+    plant as it tracks the built-in circle (the spline is within 1e-4 m of the circle over
+    the scored window, so the metrics agree to a few per cent)."""
+    import copy
+    from geometry_msgs.msg import PoseStamped
+    from nav_msgs.msg import Path
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from wmr_hil.bridges.ros2.path import receive_path
+    domain = ros_env.free_domain()
+    sc = load_scenario(ROOT / "configs" / "scenarios" / "case2.toml")
+    horizon = 12.0
+    planner, close = plain_node("planner", domain)
+    try:
+        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        pub = planner.create_publisher(Path, "/plan", latched)
+        msg = Path()
+        msg.header.frame_id = "odom"
+        t0_ns = 1_700_000_000 * 10**9  # a planner's stamps are wall-clock times
+        for k in range(int((horizon + 2.0) / 0.25) + 1):
+            x, y = sc.trajectory.kin(0.25 * k)[:2]
+            ps = PoseStamped()
+            ps.header.stamp.sec, ps.header.stamp.nanosec = divmod(t0_ns + k * 250_000_000, 10**9)
+            ps.pose.position.x, ps.pose.position.y = x, y
+            msg.poses.append(ps)
+        pub.publish(msg)
+        traj = receive_path("/plan", domain, timeout_s=20.0)
+    finally:
+        close()
+    dev = max(math.hypot(traj.kin(t)[0] - sc.trajectory.kin(t)[0], traj.kin(t)[1] - sc.trajectory.kin(t)[1])
+              for t in (sc.eval_start_s + 0.01 * k for k in range(int((horizon - sc.eval_start_s) / 0.01))))
+    planned = copy.copy(sc)
+    planned.trajectory = traj
+    ref = run_scenario(sc, "ftc", "reference", duration_s=horizon)
+    got = run_scenario(planned, "ftc", "reference", duration_s=horizon)
+    print(f"spline vs circle {dev:.2e} m; rmse_position {got.metrics['rmse_position_m']:.6f} "
+          f"(built-in circle {ref.metrics['rmse_position_m']:.6f})")
+    assert dev < 1e-4
+    assert got.completed and got.ticks == ref.ticks
+    for k in ("rmse_position_m", "rmse_position_after_fault_m", "max_position_error_m"):
+        assert abs(got.metrics[k] - ref.metrics[k]) <= 0.05 * ref.metrics[k], k
