@@ -169,6 +169,7 @@ def run_loop(link: Link, controller: Controller, faults: Any, dt_s: float,
     begin_tick = layer.begin_tick
     inner = controller.inner
     estimates = estimate_columns(controller) if recorder is not None else None
+    due = getattr(recorder, "due", None) if wall else None  # the SIGKILL bound (wall)
     watchdog_ns = int(watchdog_timeout_s * 1e9)
     lateness = array("q")
     compute = array("q")
@@ -229,6 +230,8 @@ def run_loop(link: Link, controller: Controller, faults: Any, dt_s: float,
                         if gap > longest_stall:
                             longest_stall = gap
                     prev_wake = wake
+                    if due is not None:
+                        due(t)
                 else:
                     t = slot * dt_s
                 if stop.reason is not None:

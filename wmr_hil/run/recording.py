@@ -197,6 +197,15 @@ class Recorder:
             self._flush_at = row[0] + self._span
             self.flush()
 
+    def due(self, t_s: float) -> None:
+        """Wall clock, as a tick begins (before anything of it runs): the buffered rows go
+        out when this tick's time reaches their bound, so a stall of the host before the
+        tick's own row (a CAN drive thread holding the interpreter) does not lengthen what
+        a SIGKILL loses beyond :data:`MAX_LOSS_S`."""
+        if t_s >= self._flush_at and self._buf:
+            self._flush_at = t_s + self._span
+            self.flush()
+
     def flush(self) -> None:
         buf = self._buf
         n = len(buf)

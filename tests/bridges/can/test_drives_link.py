@@ -452,3 +452,19 @@ def test_a_plant_error_in_the_simulated_drives_is_a_safe_stop(tmp_path, profile,
         assert 148 <= res.ticks <= 151
     finally:
         sim.stop()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("fw", ["0.5", "0.6"])
+def test_odrive_lockstep_axis_error_stops_at_the_same_tick_every_run(tmp_path, fw):
+    """Issue 20: the same simulated axis error (after plant step 1000) in lockstep stops the
+    run at one tick, run after run (the error goes out in a heartbeat sent at once, ahead of
+    that step's estimates; never with the axes' periodic heartbeat timer)."""
+    ticks = set()
+    for i in range(3):
+        link = make_link(tmp_path / str(i), "odrive", sections={
+            "sim": {"misbehave": {"left": "axis_error@1000"}}, "odrive": {"firmware": fw}})
+        exc, res = expect_stop(link, duration_s=1.2)
+        assert "axis error" in str(exc)
+        ticks.add(res.ticks)
+    assert ticks == {999}  # the 1000th step answers tick 999's torques
