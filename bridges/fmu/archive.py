@@ -23,6 +23,7 @@ class FmuInfo:
     fmi_version: str  # "2.0" | "3.0"
     model_identifier: str
     binary: str  # archive member of this platform's shared library
+    interface: str = "co-simulation"  # or "model-exchange" (integrated by the link: me.py)
 
 
 def inspect_fmu(mp: PlantMapping) -> FmuInfo:
@@ -50,14 +51,24 @@ def inspect_fmu(mp: PlantMapping) -> FmuInfo:
     if mp.fmi_version is not None and mp.fmi_version.split(".")[0] != major:
         raise LinkConfigError(
             f"{mp.source}: fmu.fmi_version: mapping says {mp.fmi_version!r} but '{fmu_file}' is FMI {version}")
-    if md.coSimulation is None:
+    offers = {"co-simulation": md.coSimulation, "model-exchange": md.modelExchange}
+    interface = mp.interface or "co-simulation"  # Model Exchange: the user's choice (and solver)
+    if mp.interface is None and md.coSimulation is None:
         raise LinkConfigError(
-            f"{where}: '{fmu_file}' ({md.modelName}) is a Model Exchange FMU only; "
-            f"FmuLink needs a Co-Simulation FMU")
-    ident = md.coSimulation.modelIdentifier
+            f"{where}: '{fmu_file}' ({md.modelName}) is a Model Exchange FMU only; FmuLink needs a "
+            f"Co-Simulation FMU, or [fmu] interface = \"model-exchange\" to integrate it between ticks "
+            f"(solver = \"cvode\" | \"euler\" | \"rk4\")")
+    if offers[interface] is None:
+        have = [k for k, v in offers.items() if v is not None]
+        raise LinkConfigError(f"{mp.source}: fmu.interface: {interface!r}, but '{fmu_file}' ({md.modelName}) "
+                              f"offers only {', '.join(have) or 'neither'}")
+    if interface == "model-exchange" and major != "2":
+        raise LinkConfigError(f"{mp.source}: fmu.interface: Model Exchange is supported for FMI 2.0 FMUs; "
+                              f"'{fmu_file}' is FMI {version} (use its co-simulation interface if it has one)")
+    ident = offers[interface].modelIdentifier
     plat = fmpy.platform if major == "2" else fmpy.platform_tuple
     binary = f"binaries/{plat}/{ident}{fmpy.sharedLibraryExtension}"
-    return FmuInfo(fmu_file, md, "2.0" if major == "2" else "3.0", ident, binary)
+    return FmuInfo(fmu_file, md, "2.0" if major == "2" else "3.0", ident, binary, interface)
 
 
 #: archive bounds (``[fmu] max_extract_mb``, ``max_ratio``): what an FMU may unpack to in
@@ -98,8 +109,9 @@ def fmu_description(fmu_file: Path, md: Any, fmi_version: str) -> dict[str, Any]
     """The FMU in use as the table header, the JSON and the recording name it: path, model
     name, FMI version, GUID (2.0) or instantiation token (3.0), model identifier, tool."""
     token_key = "guid" if fmi_version == "2.0" else "instantiation_token"
+    part = md.coSimulation or md.modelExchange
     return {"path": str(fmu_file), "model_name": md.modelName, "fmi_version": fmi_version,
-            token_key: md.guid, "model_identifier": md.coSimulation.modelIdentifier,
+            token_key: md.guid, "model_identifier": part.modelIdentifier,
             "generation_tool": md.generationTool}
 
 
@@ -143,6 +155,10 @@ def load_slave(mp: PlantMapping, info: FmuInfo, unzipdir: str):
                   instanceName=mp.instance_name or info.model_identifier)
     cwd = os.getcwd()  # fmpy changes into the binary's folder to load it, and does not
     try:               # change back when the load fails (the folder is then deleted)
+        if info.interface == "model-exchange":
+            from fmpy.fmi2 import FMU2Model
+
+            return FMU2Model(**kwargs)
         if info.fmi_version == "2.0":
             from fmpy.fmi2 import FMU2Slave
 

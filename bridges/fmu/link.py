@@ -25,6 +25,7 @@ from .archive import check_binary, fmu_description, inspect_fmu, load_slave
 from .check import check_mapping_file
 from .calls import _LOG_SINKS, _fmi2_callbacks, _status_name, bind_fast, bind_functions
 from .exchange import FmuExchange
+from .me import MeExchange
 from .mapping import MEASUREMENT_SIGNALS, LinkSettings, resolve_plant_config
 from .probe import check_initial, probe_at_start
 from .variables import lookup_variables, unit_warnings
@@ -83,6 +84,8 @@ class FmuLink(FmuExchange, Link):
     def _open(self) -> None:
         mp = self.mapping
         info = inspect_fmu(mp)
+        if info.interface == "model-exchange":  # the same link, integrating between ticks
+            self.__class__ = FmuMeLink
         self.fmu_file = info.file
         self.model_description = info.model_description
         self.fmi_version = info.fmi_version
@@ -391,3 +394,7 @@ class FmuLink(FmuExchange, Link):
 
     def __repr__(self) -> str:
         return f"FmuLink({getattr(self, 'fmu_file', '?')!s}, fmi {getattr(self, 'fmi_version', '?')})"
+
+
+class FmuMeLink(MeExchange, FmuLink):
+    """A Model Exchange FMU integrated between ticks by the link (me.py); FmuLink makes it."""

@@ -21,11 +21,13 @@ BUILTIN_PREFIX = "builtin:"
 BUILTIN_MODELS = ("wmr_plant",)
 
 COMMAND_SIGNALS = ("tau_left_nm", "tau_right_nm")
+#: Model Exchange solvers between ticks: fmpy's CVode and forward Euler, and classical RK4
+SOLVERS = ("cvode", "euler", "rk4")
 MEASUREMENT_SIGNALS = ("x_m", "y_m", "theta_rad", "v_mps", "omega_radps",
                        "wheel_left_radps", "wheel_right_radps")
 SECTION_KEYS = {
     "fmu": ("path", "fmi_version", "communication_step_s", "instance_name", "max_extract_mb",
-            "max_ratio"),
+            "max_ratio", "interface", "solver", "relative_tolerance", "solver_step_s"),
     "commands": COMMAND_SIGNALS,
     "measurements": MEASUREMENT_SIGNALS,
     "plant_channels": PLANT_CHANNELS,
@@ -96,6 +98,12 @@ class PlantMapping:
     #: [fmu] archive bounds (archive.check_archive)
     max_extract_mb: float = 1024.0
     max_ratio: float = 200.0
+    #: [fmu] interface ("co-simulation" | "model-exchange"; None: co-simulation if offered)
+    #: and, for Model Exchange, the solver between ticks (me.py)
+    interface: str | None = None
+    solver: str = "cvode"
+    relative_tolerance: float = 1e-8
+    solver_step_s: float | None = None
 
     @property
     def builtin(self) -> str | None:
@@ -289,11 +297,18 @@ def load_mapping(source: str | Path | Mapping[str, Any]) -> PlantMapping:
     tol = checks.get("tolerance", 0.02)
     if not (_num(tol) and 0 < tol < 1):
         problems.append(f"checks.tolerance: must be a number in (0, 1), got {tol!r}")
-    bounds = {}
-    for k in ("max_extract_mb", "max_ratio"):
+    bounds: dict[str, Any] = {}
+    for k, allowed in (("interface", ("co-simulation", "model-exchange")), ("solver", SOLVERS)):
         if k in fmu:
-            if not (_num(fmu[k]) and fmu[k] > 0):
-                problems.append(f"fmu.{k}: must be a number > 0, got {fmu[k]!r}")
+            if fmu[k] not in allowed:
+                problems.append(f"fmu.{k}: must be one of {', '.join(map(repr, allowed))}, got {fmu[k]!r}")
+            else:
+                bounds[k] = fmu[k]
+    for k in ("max_extract_mb", "max_ratio", "relative_tolerance", "solver_step_s"):
+        if k in fmu:
+            if not (_num(fmu[k]) and fmu[k] > 0 and (k != "relative_tolerance" or fmu[k] < 1)):
+                problems.append(f"fmu.{k}: must be a number > 0{' and < 1' if k == 'relative_tolerance' else ''}, "
+                                f"got {fmu[k]!r}")
             else:
                 bounds[k] = float(fmu[k])
     if problems:

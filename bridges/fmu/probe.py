@@ -182,7 +182,10 @@ def diagnose(samples: Sequence, torques: Sequence[tuple[float, float]], robot, d
             if _rms(body) < EXCITED * _rms(vm):
                 continue  # this axis barely moved along the probe's heading
             k_p, a_p = _ratio(pos, body), _ratio(pos, mod)
-            if k_p is None or abs(k_p - 1.0) <= tolerance:
+            # against the forward speed, not this axis's share of it: an integrator's absolute
+            # tolerance on a small displacement is no mapping error
+            miss = _rms([p - q for p, q in zip(pos, body)])
+            if k_p is None or abs(k_p - 1.0) <= tolerance or miss <= tolerance * _rms(vm):
                 continue
             if _nominal(a_v) and not _nominal(a_p):
                 what = known_factor(k_p)

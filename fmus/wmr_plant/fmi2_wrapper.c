@@ -1,4 +1,5 @@
-/* FMI 2.0 co-simulation wrapper around the wmr_plant core (thin: states, checks, logging). */
+/* FMI 2.0 wrapper around the wmr_plant core (thin: states, checks, logging): co-simulation
+ * (doStep runs the core's RK4) and Model Exchange (the importer integrates the derivatives). */
 #include <stdio.h>
 #include <string.h>
 #include <math.h>
@@ -16,6 +17,7 @@ typedef struct {
     char name[128];
     int logging_on;
     State state;
+    int me; /* instantiated for Model Exchange */
 } Instance;
 
 typedef fmi2Status WmrStatus;
@@ -48,12 +50,13 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     Instance *c;
     (void)fmuResourceLocation; (void)visible;
     if (!functions || !functions->allocateMemory || !functions->freeMemory) return NULL;
-    if (fmuType != fmi2CoSimulation || !fmuGUID || strcmp(fmuGUID, WMR_GUID) != 0) {
+    if ((fmuType != fmi2CoSimulation && fmuType != fmi2ModelExchange) || !fmuGUID
+            || strcmp(fmuGUID, WMR_GUID) != 0) {
         if (functions->logger) {
             functions->logger(functions->componentEnvironment, instanceName ? instanceName : "wmr_plant",
                               fmi2Error, "logStatusError", "%s",
-                              fmuType != fmi2CoSimulation
-                                  ? "fmi2Instantiate: wmr_plant supports Co-Simulation only"
+                              fmuType != fmi2CoSimulation && fmuType != fmi2ModelExchange
+                                  ? "fmi2Instantiate: unknown fmuType"
                                   : "fmi2Instantiate: GUID does not match " WMR_GUID);
         }
         return NULL;
@@ -64,6 +67,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     c->cb = *functions;
     snprintf(c->name, sizeof(c->name), "%s", instanceName ? instanceName : "wmr_plant");
     c->logging_on = loggingOn ? 1 : 0;
+    c->me = fmuType == fmi2ModelExchange;
     wmr_set_start_values(&c->plant);
     c->state = ST_INSTANTIATED;
     return c;
@@ -93,14 +97,29 @@ fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
     return fmi2OK;
 }
 
-fmi2Status fmi2ExitInitializationMode(fmi2Component c) { return exit_initialization((Instance *)c); }
+fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
+    Instance *inst = (Instance *)c;
+    if (inst && inst->me && inst->plant.val[VR_MOTOR_TIME_CONSTANT_S] != 0.0) {
+        inst->state = ST_ERROR;
+        return fail(inst, "fmi2ExitInitializationMode",
+                    "motor_time_constant_s > 0 (motor lag) is co-simulation only: its torque states are not "
+                    "Model Exchange states");
+    }
+    return exit_initialization(inst);
+}
 
 fmi2Status fmi2Terminate(fmi2Component c) { return terminate((Instance *)c); }
 
 fmi2Status fmi2Reset(fmi2Component c) { return reset((Instance *)c); }
 
 fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[]) {
-    return get_reals((Instance *)c, "fmi2GetReal", vr, nvr, value, nvr);
+    Instance *inst = (Instance *)c;
+    if (inst && inst->me && inst->state == ST_STEP) { /* the der(...) variables follow the state */
+        double d[WMR_N_STATES];
+        char why[256];
+        (void)wmr_derivatives(&inst->plant, d, why, sizeof(why));
+    }
+    return get_reals(inst, "fmi2GetReal", vr, nvr, value, nvr);
 }
 
 fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Real value[]) {
@@ -181,4 +200,107 @@ fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boo
 }
 fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value) {
     (void)s; (void)value; return unsupported(c, "fmi2GetStringStatus");
+}
+
+/* ---- Model Exchange: no events, no event indicators; the importer integrates ---------- */
+
+static Instance *me_instance(fmi2Component c, const char *fn) {
+    Instance *inst = (Instance *)c;
+    if (!inst) return NULL;
+    if (!inst->me) {
+        fail(inst, fn, "instantiated for Co-Simulation");
+        return NULL;
+    }
+    return inst;
+}
+
+static fmi2Status me_derivatives(Instance *inst, const char *fn, fmi2Real dx[]) {
+    char why[256];
+    double d[WMR_N_STATES];
+    size_t i;
+    if (wmr_derivatives(&inst->plant, d, why, sizeof(why))) return fail(inst, fn, why);
+    if (dx) for (i = 0; i < WMR_N_STATES; i++) dx[i] = d[i];
+    return fmi2OK;
+}
+
+fmi2Status fmi2EnterEventMode(fmi2Component c) {
+    return me_instance(c, "fmi2EnterEventMode") ? fmi2OK : fmi2Error;
+}
+
+fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *info) {
+    if (!me_instance(c, "fmi2NewDiscreteStates") || !info) return fmi2Error;
+    info->newDiscreteStatesNeeded = fmi2False;
+    info->terminateSimulation = fmi2False;
+    info->nominalsOfContinuousStatesChanged = fmi2False;
+    info->valuesOfContinuousStatesChanged = fmi2False;
+    info->nextEventTimeDefined = fmi2False;
+    info->nextEventTime = 0.0;
+    return fmi2OK;
+}
+
+fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c) {
+    return me_instance(c, "fmi2EnterContinuousTimeMode") ? fmi2OK : fmi2Error;
+}
+
+fmi2Status fmi2CompletedIntegratorStep(fmi2Component c, fmi2Boolean noSetFMUStatePriorToCurrentPoint,
+                                       fmi2Boolean *enterEventMode, fmi2Boolean *terminateSimulation) {
+    Instance *inst = me_instance(c, "fmi2CompletedIntegratorStep");
+    (void)noSetFMUStatePriorToCurrentPoint;
+    if (!inst || !enterEventMode || !terminateSimulation) return fmi2Error;
+    *enterEventMode = fmi2False;
+    *terminateSimulation = fmi2False;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetTime(fmi2Component c, fmi2Real time) {
+    Instance *inst = me_instance(c, "fmi2SetTime");
+    if (!inst) return fmi2Error;
+    inst->plant.time = time;
+    inst->plant.val[VR_TIME] = time;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t nx) {
+    static const char fn[] = "fmi2SetContinuousStates";
+    Instance *inst = me_instance(c, fn);
+    WmrPlant *p;
+    if (!inst) return fmi2Error;
+    if (nx != WMR_N_STATES || !x) return fail(inst, fn, "expects the 5 states x, y, theta, v, omega");
+    if (!isfinite(x[0]) || !isfinite(x[1]) || !isfinite(x[2]) || !isfinite(x[3]) || !isfinite(x[4]))
+        return fail(inst, fn, "state became non-finite");
+    p = &inst->plant;
+    p->x = x[0]; p->y = x[1]; p->th = x[2]; p->v = x[3]; p->w = x[4];
+    wmr_update_outputs(p);
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx) {
+    static const char fn[] = "fmi2GetContinuousStates";
+    Instance *inst = me_instance(c, fn);
+    if (!inst) return fmi2Error;
+    if (nx != WMR_N_STATES || !x) return fail(inst, fn, "expects room for the 5 states");
+    x[0] = inst->plant.x; x[1] = inst->plant.y; x[2] = inst->plant.th;
+    x[3] = inst->plant.v; x[4] = inst->plant.w;
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real dx[], size_t nx) {
+    static const char fn[] = "fmi2GetDerivatives";
+    Instance *inst = me_instance(c, fn);
+    if (!inst) return fmi2Error;
+    if (nx != WMR_N_STATES || !dx) return fail(inst, fn, "expects room for the 5 derivatives");
+    return me_derivatives(inst, fn, dx);
+}
+
+fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real z[], size_t ni) {
+    (void)z;
+    if (!me_instance(c, "fmi2GetEventIndicators")) return fmi2Error;
+    return ni == 0 ? fmi2OK : fail((Instance *)c, "fmi2GetEventIndicators", "wmr_plant has no event indicators");
+}
+
+fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x_nominal[], size_t nx) {
+    size_t i;
+    if (!me_instance(c, "fmi2GetNominalsOfContinuousStates") || !x_nominal) return fmi2Error;
+    for (i = 0; i < nx; i++) x_nominal[i] = 1.0;
+    return fmi2OK;
 }

@@ -10,6 +10,14 @@
       <File name="fmi2_wrapper.c"/>
     </SourceFiles>
   </CoSimulation>
+  <ModelExchange modelIdentifier="wmr_plant" canBeInstantiatedOnlyOncePerProcess="false"
+    canNotUseMemoryManagementFunctions="false" canGetAndSetFMUstate="false" canSerializeFMUstate="false"
+    providesDirectionalDerivative="false" completedIntegratorStepNotNeeded="true">
+    <SourceFiles>
+      <File name="wmr_plant.c"/>
+      <File name="fmi2_wrapper.c"/>
+    </SourceFiles>
+  </ModelExchange>
   <UnitDefinitions>
     <Unit name="kg"><BaseUnit kg="1"/></Unit>
     <Unit name="kg.m2"><BaseUnit kg="1" m="2"/></Unit>
@@ -17,6 +25,8 @@
     <Unit name="rad"><BaseUnit rad="1"/></Unit>
     <Unit name="m/s"><BaseUnit m="1" s="-1"/></Unit>
     <Unit name="rad/s"><BaseUnit rad="1" s="-1"/></Unit>
+    <Unit name="m/s2"><BaseUnit m="1" s="-2"/></Unit>
+    <Unit name="rad/s2"><BaseUnit rad="1" s="-2"/></Unit>
     <Unit name="s"><BaseUnit s="1"/></Unit>
     <Unit name="N.m"><BaseUnit kg="1" m="2" s="-2"/></Unit>
     <Unit name="N.m.s/rad"><BaseUnit kg="1" m="2" s="-1" rad="-1"/></Unit>
@@ -57,6 +67,11 @@
     <ScalarVariable name="wheel_coulomb_friction_nm" valueReference="27" causality="parameter" variability="fixed" initial="exact" description="Coulomb friction per wheel: tau_c w_i / sqrt(w_i^2 + w_s^2) (not in the paper; 0 = Table 1)"><Real unit="N.m" start="0.0"/></ScalarVariable>
     <ScalarVariable name="coulomb_smoothing_radps" valueReference="28" causality="parameter" variability="fixed" initial="exact" description="w_s of the smooth Coulomb sign (wheel speed); must be &gt; 0"><Real unit="rad/s" start="0.05"/></ScalarVariable>
     <ScalarVariable name="motor_time_constant_s" valueReference="29" causality="parameter" variability="fixed" initial="exact" description="first-order lag of each motor torque behind its command (0 = none)"><Real unit="s" start="0.0"/></ScalarVariable>
+    <ScalarVariable name="der(x_m)" valueReference="30" causality="local" variability="continuous" initial="calculated" description="Model Exchange: x' = (1 - v_loss_frac) v cos(theta)"><Real unit="m/s" derivative="18"/></ScalarVariable>
+    <ScalarVariable name="der(y_m)" valueReference="31" causality="local" variability="continuous" initial="calculated" description="Model Exchange: y' = (1 - v_loss_frac) v sin(theta)"><Real unit="m/s" derivative="19"/></ScalarVariable>
+    <ScalarVariable name="der(theta_rad)" valueReference="32" causality="local" variability="continuous" initial="calculated" description="Model Exchange: theta' = (1 - omega_loss_frac) omega"><Real unit="rad/s" derivative="20"/></ScalarVariable>
+    <ScalarVariable name="der(v_mps)" valueReference="33" causality="local" variability="continuous" initial="calculated" description="Model Exchange: v' (eq. 9-10, friction)"><Real unit="m/s2" derivative="21"/></ScalarVariable>
+    <ScalarVariable name="der(omega_radps)" valueReference="34" causality="local" variability="continuous" initial="calculated" description="Model Exchange: omega' (eq. 9-10, friction)"><Real unit="rad/s2" derivative="22"/></ScalarVariable>
   </ModelVariables>
   <ModelStructure>
     <Outputs>
@@ -70,6 +85,13 @@
       <Unknown index="25" dependencies=""/>
       <Unknown index="26" dependencies=""/>
     </Outputs>
+    <Derivatives>
+      <Unknown index="31"/>
+      <Unknown index="32"/>
+      <Unknown index="33"/>
+      <Unknown index="34"/>
+      <Unknown index="35"/>
+    </Derivatives>
     <InitialUnknowns>
       <Unknown index="18"/>
       <Unknown index="19"/>
@@ -80,6 +102,11 @@
       <Unknown index="24"/>
       <Unknown index="25"/>
       <Unknown index="26"/>
+      <Unknown index="31"/>
+      <Unknown index="32"/>
+      <Unknown index="33"/>
+      <Unknown index="34"/>
+      <Unknown index="35"/>
     </InitialUnknowns>
   </ModelStructure>
 </fmiModelDescription>

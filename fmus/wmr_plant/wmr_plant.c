@@ -16,6 +16,7 @@ static const char *const NAMES[WMR_N_VARS] = {
     "omega_real_radps", "wheel_left_radps", "wheel_right_radps",
     "wheel_viscous_friction_nms", "wheel_coulomb_friction_nm", "coulomb_smoothing_radps",
     "motor_time_constant_s",
+    "der(x_m)", "der(y_m)", "der(theta_rad)", "der(v_mps)", "der(omega_radps)",
 };
 
 const char *wmr_var_name(unsigned int vr) {
@@ -257,5 +258,28 @@ int wmr_step(WmrPlant *p, double h, char *why, size_t why_len) {
     }
     p->x = x; p->y = y; p->th = th; p->v = v; p->w = w;
     wmr_update_outputs(p);
+    return 0;
+}
+
+int wmr_derivatives(WmrPlant *p, double dx[WMR_N_STATES], char *why, size_t why_len) {
+    double *u = p->val;
+    const double m = u[VR_MASS_KG] + u[VR_DELTA_MASS_KG];
+    const double I = u[VR_INERTIA_KGM2] + u[VR_DELTA_INERTIA_KGM2];
+    const double cv = 1.0 - u[VR_V_LOSS_FRAC], cw = 1.0 - u[VR_OMEGA_LOSS_FRAC];
+    double av, aw;
+    if (!(m > 0.0) || !(I > 0.0)) {
+        snprintf(why, why_len,
+                 "mass_kg + delta_mass_kg = %g and inertia_kgm2 + delta_inertia_kgm2 = %g must both be > 0",
+                 m, I);
+        return 1;
+    }
+    accel(u, p->v, p->w, u[VR_TAU_LEFT_NM], u[VR_TAU_RIGHT_NM], m, I, &av, &aw);
+    dx[0] = cv * p->v * cos(p->th);
+    dx[1] = cv * p->v * sin(p->th);
+    dx[2] = cw * p->w;
+    dx[3] = av;
+    dx[4] = aw;
+    u[VR_DER_X] = dx[0]; u[VR_DER_Y] = dx[1]; u[VR_DER_THETA] = dx[2];
+    u[VR_DER_V] = dx[3]; u[VR_DER_OMEGA] = dx[4];
     return 0;
 }

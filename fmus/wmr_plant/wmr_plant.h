@@ -53,8 +53,17 @@ enum {
     VR_COULOMB_NM = 27,
     VR_COULOMB_SMOOTHING_RADPS = 28,
     VR_MOTOR_TIME_CONSTANT_S = 29,
-    WMR_N_VARS = 30
+    /* Model Exchange (FMI 2.0): the derivatives of the states x, y, theta, v, omega */
+    VR_DER_X = 30,
+    VR_DER_Y = 31,
+    VR_DER_THETA = 32,
+    VR_DER_V = 33,
+    VR_DER_OMEGA = 34,
+    WMR_N_VARS = 35
 };
+
+/* Model Exchange: number of continuous states (x, y, theta, v, omega; no motor lag) */
+#define WMR_N_STATES 5
 
 #define WMR_FIRST_PARAM VR_MASS_KG
 #define WMR_LAST_PARAM VR_RK4_STEP_S
@@ -89,6 +98,11 @@ int wmr_initialize(WmrPlant *p, char *why, size_t why_len);
 /* Advance by h seconds, inputs held. 0 on success; else the state is unchanged
  * and `why` says what went wrong (non-finite state, non-positive mass...). */
 int wmr_step(WmrPlant *p, double h, char *why, size_t why_len);
+
+/* Model Exchange: the state derivatives [x', y', theta', v', omega'] with the inputs as
+ * they are (eq. 2, 9-11, friction; no motor lag); also written to val[VR_DER_*]. 0 on
+ * success, else `why` says what is wrong (non-positive mass or inertia). */
+int wmr_derivatives(WmrPlant *p, double dx[WMR_N_STATES], char *why, size_t why_len);
 
 /* Recompute the outputs in val[] from the state. */
 void wmr_update_outputs(WmrPlant *p);
