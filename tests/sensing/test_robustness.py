@@ -136,6 +136,29 @@ def test_isolation_says_ambiguous_with_its_candidates():
     assert iso.report()["isolation_channel"] == VELOCITY_CHANNELS["both"]
 
 
+def test_a_one_wheel_verdict_must_hold_its_class_or_it_is_ambiguous():
+    """An onset transient passing through one wheel's pattern (left 7x right for 30 ms,
+    then both alike, as case2_lidar_radius_minus2 showed at 8.01 s) is not a left-wheel
+    fault: with both_ratio the verdict waits confirm_s and says ambiguous; a left wheel
+    that stays left is confirmed; without both_ratio the first verdict stands (as before)."""
+    r, R = ROBOT.wheel_radius_m, ROBOT.half_track_m
+
+    def feed(iso, pattern):
+        for k, (dl, dr) in enumerate(pattern):
+            iso.add(k * 1e-3, r * (dl + dr) / 2, r * (dl - dr) / (2 * R), 0.0, 0.0)
+        return iso.report()
+
+    onset = [(1.1, 0.15)] * 30 + [(1.0, 0.9)] * 600
+    rep = feed(Isolator(ROBOT, 0.0, both_ratio=1.5), onset)
+    assert rep["isolation_channel"] == VELOCITY_CHANNELS["ambiguous"]
+    assert rep["isolation_candidates"] == [VELOCITY_CHANNELS["both"], VELOCITY_CHANNELS["left"]]
+    assert rep["isolation_time_s"] == 0.0
+    rep = feed(Isolator(ROBOT, 0.0, both_ratio=1.5), [(1.1, 0.15)] * 700)
+    assert rep["isolation_channel"] == VELOCITY_CHANNELS["left"]
+    rep = feed(Isolator(ROBOT, 0.0), onset)
+    assert rep["isolation_channel"] == VELOCITY_CHANNELS["left"]
+
+
 def _run(sc, ctrl="ftc_obs", duration=7.0):
     from wmr_hil.run.runner import run_scenario
     return run_scenario(sc, ctrl, "reference", duration_s=duration).observer

@@ -132,3 +132,24 @@ def test_fault_free_lidar_calibration_on_a_shorter_run(tmp_path):
     r2 = run_variant(loose, sc.controller("ftc_obs"), duration_s=60.0)
     n = r2.observer["false_alarms"]
     assert 0 < n <= 3600.0 * (60.0 - 5.0) / 3600.0 * 1.5
+
+
+def test_radius_mismatch_case2_calibrated_within_0_3_of_the_better_baseline(tmp_path):
+    """Issue 24: both wheels 2 % larger than the robot file, the odometry calibrated
+    online: no alarm anywhere before the fault (the scoring that counts every alarm),
+    detection within 100 ms as a velocity loss, ftc_obs at most 0.3x the better
+    baseline, and the radii within 0.2 % of the plant's."""
+    doc, _ = _compare(tmp_path, "case2_lidar_radius_plus2", "--controllers-list",
+                      "pid,ipid,ftc_obs")
+    c = doc["controllers"]
+    base = min(c["pid"]["rmse_position_after_fault_m"], c["ipid"]["rmse_position_after_fault_m"])
+    m = c["ftc_obs"]
+    assert m["rmse_position_after_fault_m"] <= 0.3 * base, (m, base)
+    assert 8.0 <= m["fault_detection_time_s"] <= 8.1
+    assert m["false_alarms"] == 0 and m["false_alarms_before_evaluation"] == 0
+    assert m["fault_mode_without_fault_s"] == 0.0
+    assert m["detected_as"] == "velocity loss (Δv, Δω)"
+    conv = doc["observer"]["odometry_calibration"]["convergence"]
+    assert conv["wheel_radius_left_m"]["final_error_frac"] < 0.002
+    assert conv["wheel_radius_right_m"]["final_error_frac"] < 0.002
+    assert doc["plant_robot"]["differs_from_model"]["wheel_radius_left_m"]["plant"] == 0.102

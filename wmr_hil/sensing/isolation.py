@@ -53,13 +53,18 @@ VELOCITY_CHANNELS = {"left": "left wheel speed (slip or encoder)",
 class Isolator:
     __slots__ = ("r", "R", "m", "I", "t0", "thr_w", "thr_tau", "rel_tau", "hold", "ratio",
                  "_since_v", "_since_t", "velocity", "torque", "_cand_v", "_cand_t",
-                 "b", "tc", "ws2", "rel_f", "both_ratio")
+                 "b", "tc", "ws2", "rel_f", "both_ratio", "confirm", "_pending", "_seen")
 
     def __init__(self, model: RobotParams, t0_s: float, wheel_threshold_radps: float = 0.3,
                  torque_threshold_nm: float = 0.05, hold_s: float = 0.02, ratio: float = 3.0,
                  torque_rel_threshold: float = 0.35, friction_rel_threshold: float = 0.25,
-                 both_ratio: float | None = None):
+                 both_ratio: float | None = None, confirm_s: float = 0.5):
         self.both_ratio = both_ratio
+        #: with both_ratio: a one-wheel verdict must keep its class this long, else it is
+        #: ambiguous (a fault's onset transient can pass through one wheel's pattern)
+        self.confirm = confirm_s if both_ratio is not None else 0.0
+        self._pending: dict | None = None
+        self._seen: set[str] = set()
         self.r, self.R = model.wheel_radius_m, model.half_track_m
         self.m, self.I = model.mass_kg, model.inertia_kgm2
         # the friction the model expects (the plant's smooth Coulomb sign, wmr_hil/seam/reference.py)
@@ -99,16 +104,26 @@ class Isolator:
             dl, dr = wheels_from_body(dv, dw, self.r, self.R)
             if max(abs(dl), abs(dr)) > self.thr_w:
                 which = self._which(dl, dr)
-                if self._since_v is None or which != self._cand_v:
+                if self._pending is not None:
+                    self._seen.add(which)
+                    if t - self._pending["time_s"] >= self.hold + self.confirm:
+                        self._settle()
+                elif self._since_v is None or which != self._cand_v:
                     self._since_v, self._cand_v = t, which
                 elif t - self._since_v >= self.hold:
-                    self.velocity = {"channel": VELOCITY_CHANNELS[which],
-                                     "wheel": which, "time_s": self._since_v,
-                                     "residual_radps": [dl, dr]}
+                    verdict = {"channel": VELOCITY_CHANNELS[which],
+                               "wheel": which, "time_s": self._since_v,
+                               "residual_radps": [dl, dr]}
                     if which == "ambiguous":
-                        self.velocity["candidates"] = [VELOCITY_CHANNELS["both"],
-                                                       VELOCITY_CHANNELS["left" if abs(dl) > abs(dr) else "right"]]
+                        verdict["candidates"] = [VELOCITY_CHANNELS["both"],
+                                                 VELOCITY_CHANNELS["left" if abs(dl) > abs(dr) else "right"]]
+                    if self.confirm > 0.0 and which in ("left", "right"):
+                        self._pending, self._seen = verdict, {which}
+                    else:
+                        self.velocity = verdict
             else:
+                if self._pending is not None:
+                    self._settle()
                 self._since_v = None
         if self.torque is None:
             a = 0.5 * self.r * self.m * Fv
@@ -139,7 +154,18 @@ class Isolator:
             else:
                 self._since_t = None
 
+    def _settle(self) -> None:
+        """The confirmation of a one-wheel verdict is over: kept if its class held."""
+        v, seen = self._pending, self._seen
+        self._pending = None
+        if len(seen) > 1:
+            v = dict(v, channel=VELOCITY_CHANNELS["ambiguous"], wheel="ambiguous",
+                     candidates=[VELOCITY_CHANNELS[c] for c in sorted(seen) if c != "ambiguous"])
+        self.velocity = v
+
     def report(self) -> dict:
+        if self._pending is not None:
+            self._settle()
         first = min((x for x in (self.velocity, self.torque) if x is not None),
                     key=lambda x: x["time_s"], default=None)
         return {"isolation_channel": first["channel"] if first else None,
