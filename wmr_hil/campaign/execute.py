@@ -237,6 +237,21 @@ def _run(campaign: Any, store: ResultStore, outcome: Outcome, resume: bool, work
 def _execute(campaign: Any, store: ResultStore, pending: list[dict[str, Any]], outcome: Outcome,
              workers: int | None, scheduler: str | None, progress: bool, dashboard: bool,
              stream: TextIO, stop: StopSignals) -> Outcome:
+    dask, _ = _import_dask()
+    # the embedded cluster (SpecCluster) closes for good a nanny whose worker has not come
+    # back within distributed.deploy.lost-worker-timeout (15 s): on a loaded machine a
+    # nanny restarting a crashed worker takes longer, and the cluster was left without
+    # workers (issue 22's 30-minute hang). It is read while the cluster runs, so it is set
+    # for the whole campaign: beyond it, the idle bound is what ends a campaign
+    lost = f"{campaign.spec.campaign.idle_timeout_s + 60:g}s"
+    with dask.config.set({"distributed.deploy.lost-worker-timeout": lost}):
+        return _execute_on(campaign, store, pending, outcome, workers, scheduler, progress, dashboard,
+                           stream, stop)
+
+
+def _execute_on(campaign: Any, store: ResultStore, pending: list[dict[str, Any]], outcome: Outcome,
+                workers: int | None, scheduler: str | None, progress: bool, dashboard: bool,
+                stream: TextIO, stop: StopSignals) -> Outcome:
     c = campaign.spec.campaign
     t0 = time.monotonic()
     cluster, client = _start_cluster(campaign, workers, scheduler, dashboard, len(pending))

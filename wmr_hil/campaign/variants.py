@@ -157,6 +157,11 @@ def load_campaign(path: str | Path) -> Campaign:
         raise ConfigError(problems, source=p.name)
     c = spec.campaign
     base = p.parent
+    # the size first, by arithmetic: a campaign too large is refused before anything is loaded
+    count, product = count_runs(spec)
+    if count > c.max_runs:
+        raise ConfigError(problems + [f"campaign: {count:,} runs ({product}) exceed campaign.max_runs = "
+                                      f"{c.max_runs:,}; sweep fewer values, or raise max_runs"], source=p.name)
     # targets
     keys = {"set": list(spec.fixed), "grid": list(spec.grid),
             "sample.params": list(spec.sample.params) if spec.sample else []}
@@ -204,10 +209,6 @@ def load_campaign(path: str | Path) -> Campaign:
         if plant not in links:
             problems.append(f"campaign.plants[{j}]: unknown link {plant!r}; known links are: {', '.join(links)}")
     plant_opts = _plant_options(spec, base, problems)
-    count, product = count_runs(spec)
-    if count > c.max_runs:
-        problems.append(f"campaign: {count:,} runs ({product}) exceed campaign.max_runs = {c.max_runs:,}; "
-                        "sweep fewer values, or raise max_runs")
     if problems:
         raise ConfigError(problems, source=p.name)
 
