@@ -63,6 +63,8 @@ class Ros2Link(GraphWait, Link):
         if not (isinstance(dt_s, (int, float)) and dt_s > 0 and math.isfinite(dt_s)):
             raise ConfigError([f"dt_s: must be a finite number > 0, got {dt_s!r}"], source="ros2 link")
         cfg = link_config if isinstance(link_config, Ros2Config) else load(link_config)
+        if domain_id is None and link_config is None:
+            domain_id = ros_env.free_domain()  # no config: the simulated robot on a domain of its own
         if domain_id is not None:
             cfg = dataclasses.replace(cfg, domain_id=int(domain_id))
         self.cfg = cfg
