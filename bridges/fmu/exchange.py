@@ -18,6 +18,24 @@ _sum = sum
 class FmuExchange:
     """Mixin of :class:`~.link.FmuLink`: everything a running link does per tick."""
 
+    #: ``[frame] origin = "scenario"``: (x0, y0, cos th0, sin th0, th0) carrying the plant's
+    #: pose (it starts at its own origin) into the scenario's frame; None: the identity
+    _frame: tuple[float, float, float, float, float] | None = None
+
+    def _set_frame(self) -> None:
+        """The frame transform for this run's initial pose (start())."""
+        if self.mapping.frame_origin != "scenario":
+            self._frame = None
+            return
+        ini = self.initial
+        self._frame = (ini.x_m, ini.y_m, math.cos(ini.theta_rad), math.sin(ini.theta_rad), ini.theta_rad)
+
+    def _in_scenario_frame(self, m: Measurement) -> Measurement:
+        """The plant's pose rotated by th0 and moved to (x0, y0); velocities are body-frame."""
+        x0, y0, c, s, th0 = self._frame  # type: ignore[misc]
+        return m._replace(x_m=x0 + c * m.x_m - s * m.y_m, y_m=y0 + s * m.x_m + c * m.y_m,
+                          theta_rad=th0 + m.theta_rad)
+
     def _set_reals(self, vr_arr, buf, n: int, exc_type, detail: str) -> None:
         """Set ``n`` Real (FMI 2) / Float64 (FMI 3) variables from ctypes arrays; a status above
         fmiWarning raises ``exc_type`` with the FMU's message and ``detail``."""
@@ -135,7 +153,7 @@ class FmuExchange:
         m = _new(Measurement, self._yt_unpack(ytb))
         if not _isfinite(_sum(m)):
             self._non_finite(t, m._asdict())
-        return m
+        return m if self._frame is None else self._in_scenario_frame(m)
 
     def _step_failed(self, st: int, t: float) -> None:
         """A doStep failed (status ``st``) or, FMI 3, asked to terminate: raise it."""
@@ -218,7 +236,7 @@ class FmuExchange:
             m = Measurement(t, *self._y_buf)
             if not math.isfinite(m[1] + m[2] + m[3] + m[4] + m[5] + m[6] + m[7]):
                 self._non_finite(t, m._asdict())
-            return m
+            return m if self._frame is None else self._in_scenario_frame(m)
         y = self._y_buf[:]
         (ix, sx, ox, iy, sy, oy, it, st_, ot, iv, sv, ov, iw, sw, ow,
          il, sl, ol, ir, sr, or_) = self._ycoef
@@ -240,7 +258,8 @@ class FmuExchange:
         if not math.isfinite(x + yy + th + v + w + wl + wr):
             self._non_finite(t, dict(x_m=x, y_m=yy, theta_rad=th, v_mps=v, omega_radps=w,
                                      wheel_left_radps=wl, wheel_right_radps=wr))
-        return Measurement(t, x, yy, th, v, w, wl, wr)
+        m = Measurement(t, x, yy, th, v, w, wl, wr)
+        return m if self._frame is None else self._in_scenario_frame(m)
 
     def _non_finite(self, t: float, values: dict[str, float]) -> None:
         bad = [k for k, v in values.items() if not math.isfinite(v)]

@@ -74,7 +74,7 @@ class FmuLink(FmuExchange, Link):
         try:
             self._open()
             if self.mapping.motion_probe:
-                self._probe()
+                probe_at_start(self)
         except BaseException:
             self._release()
             raise
@@ -208,9 +208,9 @@ class FmuLink(FmuExchange, Link):
         """Instantiate (or reset), write parameters, initialize; return the first measurement."""
         if self._is_shutdown:
             raise LinkOperationError("fmu link: start() after shutdown()")
-        self._messages.clear()
         if self.mapping.motion_probe and self._probed_for != (repr(self.robot), repr(self.initial)):
-            self._probe()  # a robot or initial state the probe has not seen (rearm)
+            probe_at_start(self)  # a robot or initial state the probe has not seen (rearm)
+        self._set_frame()
         self._instantiate()
         self._initialize()
         m = self._read(0.0)
@@ -220,6 +220,7 @@ class FmuLink(FmuExchange, Link):
     def _instantiate(self) -> None:
         """A new instance, or the kept one reset (fmi2Reset / fmi3Reset)."""
         s = self._slave
+        self._messages.clear()
         try:
             if self._component is None:
                 if self.fmi_version == "2.0":
@@ -237,10 +238,6 @@ class FmuLink(FmuExchange, Link):
             raise LinkInitializationError(
                 f"{self.mapping.source}: cannot instantiate FMU '{self.fmu_file.name}': {exc}{self._fmu_says()}"
             ) from exc
-
-    def _probe(self) -> None:
-        """The mapping against the plant's motion (probe.py): a contradiction is exit 2."""
-        probe_at_start(self)
 
     def _initialize(self) -> None:
         """Parameters, initialization mode, zero torque and the held plant channels."""

@@ -33,6 +33,7 @@ SECTION_KEYS = {
     "plant_channels": PLANT_CHANNELS,
     "parameters": None,  # any FMU parameter name
     "checks": ("motion_probe", "tolerance"),
+    "frame": ("origin",),
 }
 
 
@@ -104,6 +105,10 @@ class PlantMapping:
     solver: str = "cvode"
     relative_tolerance: float = 1e-8
     solver_step_s: float | None = None
+    #: [frame] origin: "plant" (the FMU starts where the scenario says: initial.* mapped) or
+    #: "scenario" (the FMU starts at its own origin; its pose is carried into the scenario's
+    #: frame, rotated by initial.theta_rad and moved to initial.x_m, y_m)
+    frame_origin: str = "plant"
 
     @property
     def builtin(self) -> str | None:
@@ -311,9 +316,17 @@ def load_mapping(source: str | Path | Mapping[str, Any]) -> PlantMapping:
                                 f"got {fmu[k]!r}")
             else:
                 bounds[k] = float(fmu[k])
+    origin = sections["frame"].get("origin", "plant")
+    if origin not in ("plant", "scenario"):
+        problems.append(f"frame.origin: must be \"plant\" or \"scenario\", got {origin!r}")
+    posed = sorted(k for k, p in params.items() if p.ref in ("initial.x_m", "initial.y_m", "initial.theta_rad"))
+    if origin == "scenario" and posed:
+        problems.append(f"frame.origin = \"scenario\": the FMU starts at its own origin, so parameters "
+                        f"{', '.join(posed)} must not be set from the initial pose (remove them, or use "
+                        f"origin = \"plant\")")
     if problems:
         raise FmuMappingError(problems, source=name)
-    return PlantMapping(motion_probe=probe, probe_tolerance=float(tol), **bounds,
+    return PlantMapping(motion_probe=probe, frame_origin=origin, probe_tolerance=float(tol), **bounds,
                         source=name, path=path, fmi_version=version,
                         communication_step_s=float(step) if step is not None else None,
                         instance_name=inst, commands=commands, measurements=measurements,

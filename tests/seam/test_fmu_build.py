@@ -33,7 +33,8 @@ def test_fmu_passes_fmpy_validation(own_fmus, version):
     assert validate_fmu(str(own_fmus[version])) == []
     md = read_model_description(str(own_fmus[version]))
     assert md.fmiVersion == version
-    assert md.coSimulation is not None and md.modelExchange is None
+    # co-simulation both; Model Exchange too for FMI 2.0 (issue 19: integrated by the link)
+    assert md.coSimulation is not None and (md.modelExchange is not None) == (version == "2.0")
 
 
 @pytest.mark.fmu
