@@ -15,6 +15,8 @@ from wmr_hil.config.inputs import number
 from wmr_hil.run.stopping import StopSignals
 from wmr_hil.seam.registry import LINKS, TELEMETRY
 from wmr_hil.cli.report import format_table, write_json
+from wmr_hil.cli.views import (add_live_args, add_view_args, record_dir, start_live,
+                               write_report)
 
 
 def _load(args: argparse.Namespace, scenario: str | None = None):
@@ -49,13 +51,7 @@ def cmd_run(args: argparse.Namespace, stop: StopSignals) -> int:
     res = None
     live = None
     try:
-        if args.live:  # a Foxglove WebSocket server on 127.0.0.1 (wmr_hil/run/live.py)
-            from wmr_hil.run.live import LiveView, announce
-            with stop.interruptible():
-                live = LiveView(args.live_port or 0, sc.as_dict(), sc.dt_s)
-                announce(live)
-                if args.live_wait:
-                    live.wait_for_viewer(args.live_wait)
+        live = start_live(args, sc, stop)  # --live: Foxglove on 127.0.0.1 (cli/views.py)
         if args.telemetry:
             from wmr_hil.run.telemetry import TelemetryPublisher
             listen = [args.telemetry_listen] if args.telemetry_listen else None
@@ -64,7 +60,8 @@ def cmd_run(args: argparse.Namespace, stop: StopSignals) -> int:
                                                every_n_ticks=args.telemetry_every, listen=listen)
             print(f"telemetry: {args.telemetry} key '{telemetry.key}' every {args.telemetry_every} "
                   f"ticks; connect to {telemetry.endpoint}", file=sys.stderr)
-        res = run_scenario(sc, args.controller, args.plant, plant_options(args), args.record,
+        record = record_dir(args)
+        res = run_scenario(sc, args.controller, args.plant, plant_options(args), record,
                            record_format=args.format or "csv",
                            duration_s=args.duration, realtime=args.realtime, clock=clock,
                            watchdog_timeout_s=args.watchdog_ms / 1e3, telemetry=telemetry,
@@ -104,6 +101,7 @@ def cmd_run(args: argparse.Namespace, stop: StopSignals) -> int:
         print(format_timing(res.timing))
     if args.json:
         write_json(args.json, doc)
+    write_report(args, record, sc.name, [args.controller], doc)  # --report DIR: one HTML page
     if error is not None or not res.completed:
         print(f"error: run stopped at t = {res.t_end_s:.3f} s after {res.ticks} ticks: "
               f"{res.stop_reason}", file=sys.stderr)
@@ -130,7 +128,7 @@ def cmd_compare(args: argparse.Namespace, stop: StopSignals) -> int:
                 sc.controller(n)
             scenarios.append(sc)
         check_unique_scenarios([sc.name for sc in scenarios])
-        if args.record or args.plot:  # the names recordings and figures will carry
+        if args.record or args.plot or args.report:  # the names recordings and figures will carry
             for sc in scenarios:
                 for n in names or default_controllers(sc):
                     recording_name(sc.name, n, args.plant)
@@ -138,9 +136,7 @@ def cmd_compare(args: argparse.Namespace, stop: StopSignals) -> int:
     stopped = None
     for sc in scenarios:
         sc_names = names or default_controllers(sc)
-        record = args.record
-        if args.plot and record is None:
-            record = Path(args.plot) / "recordings"
+        record = record_dir(args)
         try:
             doc = compare(sc, sc_names, args.plant, plant_options(args), record, stop=stop,
                           record_format=args.format or "csv")
@@ -175,6 +171,7 @@ def cmd_compare(args: argparse.Namespace, stop: StopSignals) -> int:
             paths = [Path(record) / (recording_name(sc.name, n, args.plant) + ".csv") for n in sc_names]
             for p in plot_recordings(paths, args.plot, prefix=sc.name):
                 print(f"wrote {p}")
+        write_report(args, record, sc.name, sc_names, doc)  # --report DIR: one HTML page
     if args.json:
         out = docs[0] if len(docs) == 1 and len(args.scenario) == 1 else {"scenarios": docs}
         if stopped:
@@ -225,7 +222,8 @@ def cmd_validate(args: argparse.Namespace) -> int:
         for line in report["lines"]:
             print(f"  {line}")
         for w in report["warnings"]:
-            print(f"warning: {f}: {w}", file=sys.stderr)
+            print(f"{'error' if args.strict else 'warning'}: {f}: {w}", file=sys.stderr)
+        bad += bool(args.strict and report["warnings"])
     return 2 if bad else 0
 
 
@@ -264,10 +262,7 @@ def _add_scenario_args(p: argparse.ArgumentParser, many: bool = False) -> None:
     p.add_argument("--controllers", help="controllers file (default: controllers.toml)")
     p.add_argument("--json", metavar="FILE", help="write the results as JSON")
     p.add_argument("--record", metavar="DIR", help="record the time series (CSV + meta JSON)")
-    p.add_argument("--format", choices=("csv", "mcap", "both", "foxglove", "rosbag2"),
-                   help="with --record: CSV (the default), MCAP (JSON channels, for Foxglove and "
-                        "PlotJuggler), both, foxglove (CSV + an MCAP of Foxglove's schemas: 3D "
-                        "robot, frames, events) or rosbag2 (CSV + a ROS 2 bag); docs/recording.md")
+    add_view_args(p)  # --report, --format (cli/views.py)
 
 
 def build_parser(bridges: bool = True) -> argparse.ArgumentParser:
@@ -306,13 +301,7 @@ def build_parser(bridges: bool = True) -> argparse.ArgumentParser:
     p.add_argument("--telemetry-config", metavar="FILE",
                    help="with --telemetry: zenoh session config (json5)")
     p.add_argument("--robot-id", help="with --telemetry: robot name in the zenoh keys (default wmr1)")
-    p.add_argument("--live", action="store_true",
-                   help="serve the run live to Foxglove: a WebSocket server on 127.0.0.1 with the "
-                        "channels of --format foxglove (docs/recording.md)")
-    p.add_argument("--live-port", type=number(int, ge=0, le=65535), metavar="N",
-                   help="with --live: the port (default 0: a free one, printed)")
-    p.add_argument("--live-wait", type=number(float, ge=0, le=3600), metavar="S",
-                   help="with --live: wait up to S s for a viewer to subscribe before the run starts")
+    add_live_args(p)  # --live, --live-port, --live-wait (cli/views.py)
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("compare", help="run pid, ipid and ftc on scenarios and tabulate")
@@ -335,6 +324,7 @@ def build_parser(bridges: bool = True) -> argparse.ArgumentParser:
                                          "files they use), plant mappings (against their FMU), CAN and "
                                          "zenoh link configs, robot and controllers files")
     p.add_argument("files", nargs="+")
+    p.add_argument("--strict", action="store_true", help="warnings (a scale against a declared unit) are errors: exit 2")
     p.set_defaults(func=cmd_validate)
 
     p = sub.add_parser("fmu", help="the project's plant FMU")

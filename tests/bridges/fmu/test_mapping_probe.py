@@ -152,3 +152,18 @@ def test_run_and_validate_refuse_a_heading_in_degrees_with_exit_2(plants, tmp_pa
     good.write_text(text)
     code, out, err = run_cli("validate", str(good))
     assert code == 0 and "motion probe (80 steps" in out, err
+
+
+def test_validate_strict_turns_unit_warnings_into_errors(plants, tmp_path, monkeypatch):
+    """A scale against the FMU's declared unit that the probe cannot see (the heading of a
+    plant whose mapping has no probe): a warning, exit 0; with --strict an error, exit 2."""
+    monkeypatch.setenv("WMR_HIL_ACME_FMU", plants["acme"]["fmu"]["path"])
+    text = (ROOT / "tests" / "fmu_thirdparty" / "thirdparty.toml").read_text()
+    right = 'theta_rad = { variable = "heading_deg", scale = 0.017453292519943295 }'
+    path = tmp_path / "acme_deg.toml"
+    path.write_text(text.replace(right, 'theta_rad = { variable = "heading_deg", scale = 1.0 }')
+                    + "\n[checks]\nmotion_probe = false\n")
+    code, out, err = run_cli("validate", str(path))
+    assert code == 0 and "warning:" in err and "theta_rad" in err, err
+    code, out, err = run_cli("validate", "--strict", str(path))
+    assert code == 2 and "error:" in err and "theta_rad" in err and "wants scale = 0.01745329252" in err, err
