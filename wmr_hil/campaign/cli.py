@@ -58,6 +58,9 @@ def cmd_campaign(args: argparse.Namespace) -> int:
     if args.dir is not None:
         raise ConfigError(f"campaign: unexpected argument {args.dir!r} (a second argument "
                           "only follows 'report')")
+    if args.report is not None:
+        raise ConfigError("--report: an option of 'campaign report DIR' (the HTML page of a "
+                          "campaign's results)")
     if args.workers is not None and args.scheduler is not None:
         raise ConfigError("--workers: the embedded cluster's size; with --scheduler the cluster's "
                           "own workers run (give one of the two)")
@@ -138,10 +141,16 @@ def cmd_report(args: argparse.Namespace) -> int:
             raise ConfigError(f"--{opt}: not an option of 'campaign report' (use --plots DIR, --json FILE)")
     from wmr_hil.campaign.report import report
 
+    if args.report:
+        from wmr_hil.config.inputs import check_output_dir
+        check_output_dir(args.report, "--report")
     text, written = report(args.dir, plots=args.plots, json_path=args.json)
     print(text)
     for p in written:
         print(f"wrote {p}")
+    if args.report:  # one self-contained HTML page (wmr_hil/cli/html_report.py)
+        from wmr_hil.cli.html_report import campaign_page
+        print(f"wrote {campaign_page(args.report, args.dir, text, written)}")
     return 0
 
 
@@ -171,4 +180,5 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-dashboard", action="store_true", help="embedded cluster without dashboard")
     p.add_argument("--plots", metavar="DIR", help="(report) PNG folder (default: DIR/report)")
     p.add_argument("--json", metavar="FILE", help="(report) write the summary table as JSON")
+    p.add_argument("--report", metavar="DIR", help="(report) one self-contained HTML page into DIR")
     p.set_defaults(func=cmd_campaign)

@@ -79,13 +79,17 @@ def check_common(args: argparse.Namespace) -> None:
     if _given(args, "record"):
         check_output_dir(args.record, "--record")
     if _given(args, "format"):  # how --record writes (csv, mcap, both)
-        if not (_given(args, "record") or _given(args, "plot")):
+        if not (_given(args, "record") or _given(args, "plot") or _given(args, "report")):
             raise BadInputError(f"--format {args.format}: it says how --record writes the recordings, "
                                 "and there is no --record DIR, so it would do nothing")
         if args.format == "mcap" and _given(args, "plot"):
             raise BadInputError("--format mcap: --plot draws from the CSV recordings; use --format both")
+        if args.format == "mcap" and _given(args, "report"):
+            raise BadInputError("--format mcap: --report draws from the CSV recordings; use --format both")
     if _given(args, "plot"):
         check_output_dir(args.plot, "--plot")
+    if _given(args, "report"):
+        check_output_dir(args.report, "--report")
 
 
 def plant_options(args: argparse.Namespace) -> dict[str, Any]:

@@ -48,8 +48,8 @@ def base_scenarios(manifest: dict[str, Any]) -> list[dict[str, Any]]:
     """The campaign's base scenario documents (from the manifest's ``base_files``), those
     that can be read; the report then names fault channels."""
     files = manifest.get("base_files") or []
-    if isinstance(files, dict):
-        files = list(files.values())
+    if isinstance(files, dict):  # path -> sha256
+        files = list(files)
     out = []
     camp = Path(manifest.get("campaign_file") or ".").parent
     for f in files:
