@@ -1,4 +1,4 @@
-"""``python -m wmr_hil.bridges.ros2 robot`` / ``wmr-hil bridge ros2-robot``: the simulated
+"""``python -m wmr_hil.bridges.ros2 robot`` / ``wmr-hil bridge ros2``: the simulated
 ros2_control robot serving the project's plant (:mod:`.robot`)."""
 
 from __future__ import annotations
@@ -7,7 +7,7 @@ import argparse
 
 
 def register_cli(subparsers) -> None:
-    p = subparsers.add_parser("ros2-robot", help="a simulated ros2_control robot (rclpy) serving the plant")
+    p = subparsers.add_parser("ros2", help="a simulated ros2_control robot (rclpy) serving the plant")
     from .robot import add_arguments, main
     add_arguments(p)
     p.set_defaults(func=main)

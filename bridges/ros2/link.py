@@ -53,6 +53,7 @@ class Ros2Link(GraphWait, Link):
     config_kinds = (ConfigKind("ros2 link config", "a ros2 link config ([ros2])",
                                all_of=frozenset({"ros2"}), rank=45),)
     check_config = staticmethod(check_link_config)
+    node_cli = "wmr_hil.bridges.ros2.cli:register_cli"
 
     def __init__(self, robot: RobotParams | None = None, initial: InitialState | None = None,
                  dt_s: float = 1e-3, rk4_step_s: float = 1e-3, mode: str = "lockstep",
