@@ -226,7 +226,8 @@ def plot_report(rows: list[dict[str, Any]], manifest: dict[str, Any], out: Path)
             ax.set_xlabel(field_label(fx, scen), fontsize=8)
             ax.set_ylabel(field_label(fy, scen), fontsize=8)
             ax.set_title(c)
-        crit = f"completed and {metric} <= {bound:g}" if bound is not None else "completed"
+        crit = (f"completed and {field_label(metric, scen)} <= {bound:g}" if bound is not None
+                else "completed")
         fig.suptitle(f"Success ({crit})", fontsize=10)
         fig.colorbar(im, ax=axes[0].tolist(), shrink=0.8, label="fraction of runs")
         p = out / "success_map.png"
