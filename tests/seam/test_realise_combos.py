@@ -17,7 +17,7 @@ from wmr_hil.seam.realise import EMULABLE
 from wmr_hil.seam.reference import ReferencePlantLink
 
 ROBOT = RobotParams()
-DT = 1e-3
+DT = 2e-3  # the exactness does not depend on the step; half the ticks of 1 ms
 T_END_S = 8.2  # case 2's velocity losses start at 8 s
 
 
