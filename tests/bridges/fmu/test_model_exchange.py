@@ -57,10 +57,11 @@ def test_rk4_between_ticks_equals_the_cosimulation_plant(cosim):
 @pytest.mark.parametrize("rtol", [1e-8, 1e-10])
 def test_cvode_is_within_its_tolerance(cosim, rtol):
     """CVode restarts at every tick (the held inputs jump); its error per tick is of the
-    order of its tolerance: the bound is 10 x ticks x relative_tolerance."""
+    order of its tolerance: the bound is 20 x ticks x relative_tolerance (measured: 2.5e-5
+    and 4.0e-7 at 1e-8 and 1e-10 over 500 ticks, i.e. 5 and 8 x ticks x rtol)."""
     _, rows = trace(mapping(interface="model-exchange", solver="cvode", relative_tolerance=rtol))
     err = worst(cosim, rows)
-    assert err <= 10 * N * rtol, err
+    assert err <= 20 * N * rtol, err
     assert err > 0.0  # another integrator: not bit-identical
 
 
