@@ -27,6 +27,26 @@ _KNOWN = {"TPDO1_1": "CAN database (cia402 CST frames, CiA 301/402, nodes 1 and 
           "HeartbeatLocalisation": "CAN database (the simulated localisation node, node 3)"}
 
 
+def dbc_problem(path: str | Path) -> str | None:
+    """What is wrong with the DBC file at ``path`` read strictly by cantools (None: fine):
+    empty, binary, or what the parser says (its line where it says one)."""
+    import cantools
+
+    try:
+        raw = Path(path).read_bytes()
+    except OSError as exc:
+        return f"cannot be read ({exc.strerror or exc})"
+    if not raw.strip():
+        return "is empty"
+    if b"\0" in raw:
+        return "is binary, not a DBC (a text file)"
+    try:
+        cantools.database.load_file(str(path), database_format="dbc", strict=True)
+    except Exception as exc:  # noqa: BLE001 - whatever the parser met: bad input
+        return f"is not a readable DBC: {type(exc).__name__}: {' '.join(str(exc).split())}"
+    return None
+
+
 def check_dbc(path: Any) -> dict[str, Any] | None:
     """``wmr-hil validate`` on ``cia402_cst.dbc`` or ``sim_localisation.dbc`` (loaded
     strictly: overlapping signals, a signal beyond the DLC are errors); None for any other."""
@@ -54,9 +74,8 @@ def profile_dbcs(profile: str, firmware: str = "0.5", pose_from_can: bool = True
         return [WMR_DBC]
     if profile == "cia402":
         own = [CIA402_DBC]
-    else:
-        from .odrive.proto import DBC
-        own = [DBC[firmware]]
+    else:  # ODrive's CAN Simple layout of the firmware (the files odrive/proto.py names)
+        own = [config_path("can") / f"odrive_cansimple_{firmware.replace('.', '_')}.dbc"]
     return own + ([SIM_DBC] if pose_from_can else [])
 
 

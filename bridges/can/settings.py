@@ -154,9 +154,14 @@ def load_settings(path: str | Path | None = None, **overrides: Any) -> CanSettin
     need("counts_per_rev", s.counts_per_rev <= 32768, "must be <= 32768 (a 16-bit encoder count)")
     need("load_warn", s.load_warn <= s.load_refuse, f"must be <= link.load_refuse ({s.load_refuse})")
     try:
-        check_input_file(s.dbc, "bus.dbc")  # a readable file (cantools judges its content)
+        check_input_file(s.dbc, "bus.dbc")  # a readable file, then a DBC (read strictly)
     except ConfigError as exc:
         problems.append(str(exc))
+    else:
+        from .logdecode import dbc_problem
+        why = dbc_problem(s.dbc)
+        if why is not None:
+            problems.append(f"bus.dbc: {s.dbc} {why}")
     if pcls is None:
         problems.append(f"link.profile: must be one of {', '.join(DRIVE_PROFILES.names())}, got {prof!r}")
     else:

@@ -59,7 +59,10 @@ def load_cia402_config(sections: dict[str, Any], base_dir: Path) -> tuple[Cia402
     if not eds.is_absolute():
         eds = (base_dir / eds).resolve()
     d["eds"] = str(eds)
-    p.need("cia402.eds", eds.is_file(), "no such EDS file", str(eds))
+    if p.need("cia402.eds", eds.is_file(), "no such EDS file", str(eds)):
+        from .eds import eds_problems  # read whole, every object the profile uses checked
+        p.extend(eds_problems(eds, position=bool(d["position"]),
+                              sync_counter=bool(d["sync_counter_overflow"])))
     p.need("cia402.velocity_unit", d["velocity_unit"] in VELOCITY_UNITS,
            f"must be one of {', '.join(VELOCITY_UNITS)}", d["velocity_unit"])
     for k in ("velocity_scale", "heartbeat_timeout_s", "state_timeout_s", "sdo_timeout_s"):

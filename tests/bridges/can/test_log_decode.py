@@ -68,3 +68,9 @@ def test_a_wall_clock_log_decodes_whole_with_monotonic_timestamps(tmp_path, prof
                        watchdog_timeout_s=1.0, max_plant_lag_s=1.0, max_missed_fraction=None)
     assert res.completed
     _check(log, profile, fw)
+
+
+def test_the_decode_dbcs_are_the_profiles_own():
+    from wmr_hil.bridges.can.odrive.proto import DBC
+    assert profile_dbcs("odrive", "0.6", pose_from_can=False) == [DBC["0.6"]]
+    assert all(p.is_file() for p in profile_dbcs("cia402") + profile_dbcs("odrive", "0.5"))
