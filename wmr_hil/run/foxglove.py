@@ -50,7 +50,10 @@ FRAMES = {"true": "base_link", "measured": "base_link_measured", "estimated": "b
 _POSE_COLUMNS = {"true": ("x_true_m", "y_true_m", "theta_true_rad"),
                  "measured": ("x_m", "y_m", "theta_rad"),
                  "estimated": ("x_hat_m", "y_hat_m", "theta_hat_rad")}
-_FAULT_COLUMNS = CHANNELS["/faults"]
+#: the injected channels whose switching on or off is an event: (column, what it is); the
+#: true Δv, Δω follow from the loss fractions and are not events of their own
+EVENT_COLUMNS = (("delta_mass_kg", "model error"), ("delta_inertia_kgm2", "model error"),
+                 ("v_loss_frac", "fault"), ("omega_loss_frac", "fault"))
 #: ``/errors``: the tracking errors of the true pose (what the metrics score)
 ERROR_FIELDS = ("t_s", "x_error_m", "y_error_m", "heading_error_rad", "position_error_m")
 
@@ -122,8 +125,8 @@ class FoxgloveStream:
         self._ref = itemgetter(idx["ref_x_m"], idx["ref_y_m"], idx["ref_theta_rad"])
         self._wheels = itemgetter(idx["wheel_left_radps"], idx["wheel_right_radps"],
                                   idx["tau_left_applied_nm"], idx["tau_right_applied_nm"])
-        self._faults = tuple((f, idx[f]) for f in _FAULT_COLUMNS if f in idx)
-        self._fault_on = {f: False for f, _ in self._faults}
+        self._faults = tuple((f, idx[f], what) for f, what in EVENT_COLUMNS if f in idx)
+        self._fault_on = {f: False for f, _, _ in self._faults}
         self.wheel_radius_m = _find(meta, "wheel_radius_m", 0.1)
         self.half_track_m = _find(meta, "half_track_m", 0.5)
         self.ref_path: list[tuple[float, float]] = []
@@ -217,12 +220,13 @@ class FoxgloveStream:
         self.joints.log(m.JointStates(timestamp=ts, joints=[
             m.JointState(name="wheel_left", velocity=wl, effort=tl),
             m.JointState(name="wheel_right", velocity=wr, effort=tr)]), log_time=ns)
-        for f, i in self._faults:
+        for f, i, what in self._faults:
             on = row[i] != 0.0
             if on != self._fault_on[f]:
                 self._fault_on[f] = on
-                self.log_event(t, f"fault {f} {'on' if on else 'off'} at t = {t:.3f} s"
-                               + (f" (value {row[i]:.4g})" if on else ""))
+                self.log_event(t, f"{what} {f} {'on' if on else 'off'} at t = {t:.3f} s"
+                               + (f" (value {row[i]:.4g})" if on else ""),
+                               level="Warning" if what == "fault" else "Info")
         if t >= self._next_path:
             self._next_path = t + self._path_dt
             self.ref_path.append((rx, ry))

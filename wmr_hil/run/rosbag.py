@@ -30,8 +30,7 @@ from operator import itemgetter
 from pathlib import Path
 from typing import Any, Sequence
 
-from wmr_hil.run.foxglove import FRAMES, yaw_quaternion
-from wmr_hil.run.mcap_record import CHANNELS
+from wmr_hil.run.foxglove import EVENT_COLUMNS, FRAMES, yaw_quaternion
 
 #: topic -> ROS 2 message type
 TOPICS = {"/tf": "tf2_msgs/msg/TFMessage", "/odom/true": "nav_msgs/msg/Odometry",
@@ -72,8 +71,8 @@ class RosbagSink:
         self._ref = itemgetter(idx["ref_x_m"], idx["ref_y_m"], idx["ref_theta_rad"])
         self._wheels = itemgetter(idx["wheel_left_radps"], idx["wheel_right_radps"],
                                   idx["tau_left_applied_nm"], idx["tau_right_applied_nm"])
-        self._faults = tuple((f, idx[f]) for f in CHANNELS["/faults"] if f in idx)
-        self._on = {f: False for f, _ in self._faults}
+        self._faults = tuple((f, idx[f], what) for f, what in EVENT_COLUMNS if f in idx)
+        self._on = {f: False for f, _, _ in self._faults}
         self.start_ns = time.time_ns()
         self.last_t = 0.0
         self.closed = False
@@ -142,12 +141,12 @@ class RosbagSink:
         rx, ry, rth = self._ref(row)
         self._put("/reference", ns, T["geometry_msgs/msg/PoseStamped"](
             header=self._header(ns, "world"), pose=self._pose(rx, ry, rth)))
-        for f, i in self._faults:
+        for f, i, what in self._faults:
             on = row[i] != 0.0
             if on != self._on[f]:
                 self._on[f] = on
-                self._diag(t, [(f"wmr-hil: fault {f}", 1 if on else 0,
-                                f"fault {f} {'on' if on else 'off'} at t = {t:.3f} s",
+                self._diag(t, [(f"wmr-hil: {what} {f}", 1 if on and what == "fault" else 0,
+                                f"{what} {f} {'on' if on else 'off'} at t = {t:.3f} s",
                                 {"t_s": repr(t), "value": repr(row[i])})])
 
     def flush(self) -> None:
