@@ -199,5 +199,5 @@ def test_adaptive_noise_learns_a_mis_specified_sigma(name, lam):
                                                False, None, {}, record_format="csv")
     run_loop(link, ctrl, layer, sc.dt_s, 7.9, build_metrics(sc), **opts)
     assert ctrl.detector.episodes == []
-    assert ctrl.est.lam_pose == pytest.approx(lam, rel=0.35)
-    assert ctrl.est.lam_gyro == pytest.approx(lam, rel=0.35)
+    assert ctrl.est.lam_pose == pytest.approx(lam, rel=0.2)
+    assert ctrl.est.lam_gyro == pytest.approx(lam, rel=0.2)

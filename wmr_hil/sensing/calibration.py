@@ -131,14 +131,11 @@ class CalibratingEstimator(AdaptiveNoise):
 
     def step(self, m: Any, t: float, dt: float, pin: tuple[float, float] | None = None
              ) -> tuple[float, float, float]:
-        self.pose_nis = None
-        self.pose_rejected = False
-        self.gyro_nis = None
+        self.pose_nis, self.pose_rejected, self.gyro_nis = None, False, None
         t_m = m.t_s
         if self._last_t == -_INF:
             v_e = w_e = h = 0.0
-            self._g_t0 = t_m
-            self._last_t = t_m
+            self._g_t0 = self._last_t = t_m
             self._prev_v, self._prev_w = m.v_mps, m.omega_radps
         elif t_m > self._last_t:
             h = t_m - self._tprop
@@ -206,19 +203,12 @@ class CalibratingEstimator(AdaptiveNoise):
             Phi = self._Phi
             Phi[:4] += np.array((ex, ey, et, ev)) @ Phi
             self._T += h
-            s[IX] = x + vr * c * h
-            s[IY] = y + vr * sn * h
-            s[IT] = th + wr * h
-            s[IV] = dv + a * h
+            s[IX], s[IY], s[IT], s[IV] = x + vr * c * h, y + vr * sn * h, th + wr * h, dv + a * h
             gi = self._gint
-            gi[0] += w_e * h
-            gi[1] += ul * h
-            gi[2] += ur * h
+            gi[0], gi[1], gi[2] = gi[0] + w_e * h, gi[1] + ul * h, gi[2] + ur * h
             if live:
                 us = self.u_sum
-                us[0] += ul * h
-                us[1] += ur * h
-                us[2] += h
+                us[0], us[1], us[2] = us[0] + ul * h, us[1] + ur * h, us[2] + h
         if gz is not None:
             self._gyro_update(t, gz, live)
         self._hist.append((t, v_e, w_e, h, gz, poses, pin, s.copy(), self._Phi.copy(),
@@ -284,7 +274,7 @@ class CalibratingEstimator(AdaptiveNoise):
         nu = np.array([zx - s[IX], zy - s[IY], (zt - s[IT] + math.pi) % _TWO_PI - math.pi])
         nis = float(nu @ Sinv @ nu)
         if self.adaptive and not (self.replaying or self.fault_mode or nis > self.spec.gate_chi2):
-            self._adapt_pose(nis, float(P[0, 0] + P[1, 1] + P[2, 2]), 2.0 * r_xy + r_th)
+            self._adapt_pose(tuple(nu.tolist()), (P[0, 0], P[1, 1], P[2, 2]))
         if nis > self.spec.gate_chi2 and self._rejects < self.spec.gate_max_rejects:
             self._rejects += 1
             self.n_rejected += 1

@@ -289,7 +289,7 @@ class PoseEstimator(AdaptiveNoise, CovarianceAlgebra):
         wt = s02 * nx + s12 * ny + s22 * nt
         nis = nx * wx + ny * wy + nt * wt
         if self.adaptive and not (self.replaying or self.fault_mode or nis > self.spec.gate_chi2):
-            self._adapt_pose(nis, P[0] + P[N + 1] + P[2 * N + 2], 2.0 * r_xy + r_th)
+            self._adapt_pose((nx, ny, nt), (P[0], P[N + 1], P[2 * N + 2]))
         if nis > self.spec.gate_chi2 and self._rejects < self.spec.gate_max_rejects:
             self._rejects += 1
             self.n_rejected += 1
