@@ -71,14 +71,16 @@ def not_blank(png: Path) -> float:
     return float(np.mean(np.any(img < 0.9, axis=-1)))
 
 
+@pytest.mark.slow  # a run and four figures: 6.5 s on a loaded host
 def test_run_report_is_one_self_contained_page(tmp_path):
-    code, out, err = run_cli("run", "case2", "--plant", "reference", "--duration", "8.2",
+    code, out, err = run_cli("run", "case1", "--plant", "reference", "--duration", "0.5",
                              "--report", str(tmp_path / "rep"))
     assert code == 0, err
-    page = tmp_path / "rep" / "case2_report.html"
+    page = tmp_path / "rep" / "case1_report.html"
     text = page.read_text(encoding="utf-8")
     imgs = re.findall(r'<img alt="([^"]+)" src="data:image/png;base64,', text)
-    assert {"case2 trajectory", "case2 errors", "case2 torques", "case2 fault estimates"} <= set(imgs)
+    assert {"case1 trajectory", "case1 errors", "case1 commands", "case1 torques"} <= set(imgs)
+    assert (tmp_path / "rep" / "recordings" / "case1_ftc_reference.csv").exists()
     assert not re.search(r'(src|href)="(?!data:)', text)  # nothing outside the page
     for want in ("Provenance", "version: wmr-hil", "plant (link)", "sensors", "ftc", "Results"):
         assert want in text, want
@@ -99,6 +101,7 @@ def test_report_in_headless_chromium(tmp_path):
     assert f"probe done {n}" in lines, log[-3000:]
     assert not errors(lines), lines
     assert sum(m.startswith("image ok ") for m in lines) == n >= 5
+    assert "case2 fault estimates" in page.read_text(encoding="utf-8")
     frac = not_blank(tmp_path / "shot.png")
     assert frac > 0.05, frac
     shutil.copy(tmp_path / "shot.png", tmp_path / "rep" / "screenshot.png")

@@ -79,7 +79,7 @@ def _decode(channel: dict, payload: bytes):
 def test_live_view_serves_every_channel_on_loopback(tmp_path):
     env = dict(os.environ, MPLBACKEND="Agg", PYTHONUNBUFFERED="1")
     p = subprocess.Popen([sys.executable, "-m", "wmr_hil.cli", "run", "case1", "--plant", "reference",
-                          "--duration", "1.0", "--record", str(tmp_path), "--live", "--live-port", "0",
+                          "--duration", "0.5", "--record", str(tmp_path), "--live", "--live-port", "0",
                           "--live-wait", "20"], cwd=tmp_path, env=env, stderr=subprocess.PIPE,
                          stdout=subprocess.PIPE, text=True)
     try:
