@@ -462,6 +462,7 @@ def test_odrive_lockstep_axis_error_stops_at_the_same_tick_every_run(tmp_path, f
     that step's estimates; never with the axes' periodic heartbeat timer)."""
     ticks = set()
     for i in range(3):
+        (tmp_path / str(i)).mkdir()
         link = make_link(tmp_path / str(i), "odrive", sections={
             "sim": {"misbehave": {"left": "axis_error@1000"}}, "odrive": {"firmware": fw}})
         exc, res = expect_stop(link, duration_s=1.2)

@@ -149,9 +149,9 @@ def test_a_second_sender_is_a_bus_fault_on_the_wall_clock(tmp_path, profile):
     tw = Twin(bus_of(link), fid, conflicting=True, after=500, same_slot=False, copies=3)
     met = MetricsAccumulator(0.2, 3.0, 1.5)
     try:
-        with pytest.raises(LinkOperationError) as ei:
+        with pytest.raises(LinkOperationError) as ei:  # the twin, not the host, is judged
             run_realtime(link, controller(), case2_like(1.5), DT, 3.0, met, handle_signals=False,
-                         watchdog_timeout_s=1.0)
+                         watchdog_timeout_s=1.0, max_plant_lag_s=1.0, max_missed_fraction=None)
     finally:
         tw.close()
     frames = lis.drain()
