@@ -115,7 +115,8 @@ class FoxgloveStream:
             schema = {"title": f"wmr_hil{topic.replace('/', '.')}", "type": "object",
                       "properties": {f: {"type": ["number", "null"]} for f in fields}}
             chan = fg.Channel(topic, schema=schema, context=c)
-            self.numeric.append((chan, itemgetter(*(idx[f] for f in fields)), fields))
+            tmpl = "{" + ",".join(f'"{f}":%r' for f in fields) + "}"  # repr of a finite float is JSON
+            self.numeric.append((chan.base, itemgetter(*(idx[f] for f in fields)), fields, tmpl))
         self.errors = fg.Channel("/errors", context=c, schema={
             "title": "wmr_hil.errors", "type": "object",
             "properties": {f: {"type": ["number", "null"]} for f in ERROR_FIELDS}})
@@ -191,10 +192,14 @@ class FoxgloveStream:
         m = self.msg
         self.rows += 1
         self.last_t = t
-        for chan, get, fields in self.numeric:
+        for chan, get, fields, tmpl in self.numeric:
             vals = get(row)
-            chan.log({f: (v if math.isfinite(v) else None) for f, v in zip(fields, vals)},
-                     log_time=ns)
+            s = sum(vals)
+            if s - s == 0.0:  # all finite (one test for any NaN or infinity)
+                chan.log((tmpl % vals).encode(), ns)
+            else:  # a faulted sensor's NaN: null, as JSON has no such numbers
+                chan.log(json.dumps({f: (v if math.isfinite(v) else None)
+                                     for f, v in zip(fields, vals)}).encode(), ns)
         tfs = []
         for src, get in self._pose.items():
             x, y, th = get(row)
