@@ -107,6 +107,10 @@ class WmrProfile(DriveProfile):
         self._last_data: list[Any] = [None, None, None, None]
         self._twins: list[int] = []  # cycles of identical repeats (see TWIN_LIMIT)
         self._tx_wall = [0.0] * 256
+        #: wall clock: each counter's send time (monotonic ns) and the counter last answered,
+        #: the plant's time for the loop's plant-lag supervision (None: not on the wall clock)
+        self._tx_mono = [0] * 256
+        self._answered_c: int | None = None
         self._pf_values = {c: 0.0 for c in PLANT_CHANNELS}
         self._config_seq = 0
         self._acked = False
@@ -150,6 +154,7 @@ class WmrProfile(DriveProfile):
         s = lk.settings
         self._config_seq = (self._config_seq + 1) & 0xFF or 1
         self._started, self._acked = True, False
+        self._answered_c = None
         self._cycle = 0
         self._slots = [None, None, None, None]
         self._last_c = [None, None, None, None]
@@ -171,7 +176,15 @@ class WmrProfile(DriveProfile):
             got = lk.receive(min(rem, 0.1)) or got
         if s.mode == "wall":
             self._expect = None
+            self._tx_mono[self._cycle] = time.monotonic_ns()
+            self._answered_c = self._cycle
         return lk.latest
+
+    def plant_time_ns(self) -> int | None:
+        """Wall clock: the send time of the cycle the latest feedback answers (its counter;
+        an answer 128 or more cycles old is refused as stale, so the lag then grows)."""
+        c = self._answered_c
+        return None if c is None or self._lockstep else self._tx_mono[c]
 
     # -- the cycle -------------------------------------------------------------------------
     def send_cycle(self, tau_left_nm: float, tau_right_nm: float) -> None:
@@ -190,6 +203,8 @@ class WmrProfile(DriveProfile):
         if self._lockstep:
             self._expect = c  # lockstep: the next complete measurement answers this cycle
         self._tx_wall[c] = time.time()
+        if not self._lockstep:
+            self._tx_mono[c] = time.monotonic_ns()
         send = lk.send
         send(can.Message(arbitration_id=self._torque_id, is_extended_id=False,
                          data=self._torque_encode(tau_left_nm, tau_right_nm), is_rx=False))
@@ -261,6 +276,7 @@ class WmrProfile(DriveProfile):
             return False
         self.encoder_counts = (fl[2], fr[2])
         self._slots = [None, None, None, None]
+        self._answered_c = c
         link.complete(pxy[0], pxy[1], pth[1], fl[1], fr[1], f.timestamp,
                             self._tx_wall[c], exp is not None)
         return True
