@@ -102,12 +102,16 @@ def publish_cost_us(sc, n: int = 400) -> tuple[float, float]:
     return out[len(out) // 2], out[-1]
 
 
-def one(sc, duration: float, record: str | None, fmt: str, live: LiveView | None) -> float:
+def one(sc, duration: float, record: str | None, fmt: str, live: LiveView | None) -> tuple[float, float]:
+    """(wall, this thread's CPU) per tick [us]: the CPU time is the cost on the tick's path
+    (the SDK's encoder and sender threads and the viewer are not in it); the wall time
+    includes what a loaded host takes away."""
     opts = {"live": live} if live is not None else {}
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.thread_time()
     res = run_scenario(sc, "ftc", "reference", None, record, duration_s=duration,
                        record_format=fmt, **opts)
-    return (time.perf_counter() - t0) / res.ticks * 1e6
+    return ((time.perf_counter() - t0) / res.ticks * 1e6,
+            (time.thread_time() - c0) / res.ticks * 1e6)
 
 
 def main() -> int:
@@ -137,13 +141,14 @@ def main() -> int:
         viewer.join(5)
         lv.close()
         times.setdefault("foxglove file", []).append(one(sc, a.duration, tmp, "foxglove", None))
-    base = statistics.median(times["bare"])
+    wall = {k: statistics.median(w for w, _ in v) for k, v in times.items()}
+    cpu = {k: statistics.median(c for _, c in v) for k, v in times.items()}
     print(f"case1 ftc on the reference plant, lockstep, {a.duration:g} s ({int(a.duration * 1000)} "
           f"ticks) x {a.repeat}; load {os.getloadavg()[0]:.2f}; median per tick")
-    print(f"{'configuration':<22}{'us/tick':>10}{'x bare':>9}{'+us':>9}")
-    for k, v in times.items():
-        m = statistics.median(v)
-        print(f"{k:<22}{m:>10.1f}{m / base:>9.2f}{m - base:>9.1f}")
+    print(f"{'configuration':<22}{'wall us':>9}{'x bare':>8}{'cpu us':>9}{'x bare':>8}{'+cpu us':>9}")
+    for k in times:
+        print(f"{k:<22}{wall[k]:>9.1f}{wall[k] / wall['bare']:>8.2f}{cpu[k]:>9.1f}"
+              f"{cpu[k] / cpu['bare']:>8.2f}{cpu[k] - cpu['bare']:>9.1f}")
     print(f"viewer received {received} messages over {a.repeat} x 2 live runs")
     p50, mx = publish_cost_us(sc)
     from wmr_hil.run.live import LIVE_RATE_HZ
