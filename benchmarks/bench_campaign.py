@@ -194,31 +194,40 @@ def main() -> int:
             for r in range(rounds):  # alternating, so the host's load falls on every mode
                 t_seq, rows = sequential(c)
                 got.setdefault("sequential", []).append(
-                    (t_seq, None, t_seq, statistics.fmean(x["wall_s"] for x in rows)))
+                    (t_seq, None, t_seq, statistics.fmean(x["wall_s"] for x in rows),
+                     statistics.fmean(x["cpu_s"] for x in rows)))
                 for w in (1, 2):
                     o, rows = on_cluster(c, w, tmp / f"r{r}")
                     got.setdefault(f"{w} worker{'s' if w > 1 else ''}", []).append(
                         (o.elapsed_s, o.cluster_start_s, o.running_s,
-                         statistics.fmean(x["wall_s"] for x in rows)))
+                         statistics.fmean(x["wall_s"] for x in rows), statistics.fmean(x["cpu_s"] for x in rows)))
                     tasks.setdefault(plant, {}).setdefault(w, []).append(o.tasks)
             for mode, vals in got.items():  # the round with the median running time
-                total, start, running, own = sorted(vals, key=lambda v: v[2])[len(vals) // 2]
-                results.append((plant, mode, n, total, start, running, own))
+                total, start, running, own, cpu = sorted(vals, key=lambda v: v[2])[len(vals) // 2]
+                results.append((plant, mode, n, total, start, running, own, cpu))
         print(f"\nobserver_sweep, first {n} runs (14 s of scenario each), the median of {rounds} "
               "alternating rounds; runs/min from the first submission to the last row\n")
         print(f"{'plant':<10} {'mode':<11} {'runs':>4} {'total [s]':>9} {'cluster [s]':>11} "
-              f"{'running [s]':>11} {'runs/min':>8} {'x seq':>6} {'own run [ms]':>12} {'overhead/run':>13}")
+              f"{'running [s]':>11} {'runs/min':>8} {'x seq':>6} {'own run [ms]':>12} {'cpu [ms]':>8} {'overhead/run':>13}")
         base = {}
         aims = []
         run_s: dict = {}
-        for plant, mode, runs, total, start, running, own in results:
+        cpu_seq = {}
+        for plant, mode, runs, total, start, running, own, cpu in results:
             rate = runs / running * 60
             if mode == "sequential":
                 base[plant] = rate
             per = running / runs
             over = "" if mode != "1 worker" else f"{(per - own) / own * 100:+.1f} % ({(per - own) * 1e3:+.0f} ms)"
             print(f"{plant:<10} {mode:<11} {runs:>4} {total:>9.2f} {'-' if start is None else f'{start:.2f}':>11} "
-                  f"{running:>11.2f} {rate:>8.1f} {rate / base[plant]:>6.2f} {own * 1e3:>12.1f} {over:>13}")
+                  f"{running:>11.2f} {rate:>8.1f} {rate / base[plant]:>6.2f} {own * 1e3:>12.1f} {cpu * 1e3:>8.1f} "
+                  f"{over:>13}")
+            if mode == "sequential":
+                cpu_seq[plant] = cpu
+            else:
+                aims.append(f"{plant}: {mode}: a run's CPU time in its worker process (the run and the "
+                            f"worker's own threads meanwhile) {(cpu - cpu_seq[plant]) / cpu_seq[plant] * 100:+.1f} % "
+                            f"against the sequential loop's (a measure the host's load does not stretch)")
             if mode == "2 workers":
                 x = rate / base[plant]
                 aims.append(f"{plant}: 2 workers {x:.2f}x the sequential loop (aim >= 1.85x: "

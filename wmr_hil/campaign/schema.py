@@ -25,14 +25,16 @@ from typing import Any, Iterable
 
 from wmr_hil.campaign.results import plain_value
 #: columns that differ between two runs of the same variant (when, where, how long)
-TIMING_COLUMNS = ("wall_s", "link_s", "link_reused", "worker", "pid", "started_at", "finished_at")
+TIMING_COLUMNS = ("wall_s", "cpu_s", "link_s", "link_reused", "worker", "pid", "started_at",
+                  "finished_at")
 STATUS_COLUMNS = ("status", "error", "completed", "ticks", "stop_reason")
 EXTRA = "extra_json"
 FIXED_TYPES = {"run_id": "string", "scenario": "string", "controller": "string", "plant": "string",
                "seed": "int64", "repeat": "int64",
                "status": "string", "error": "string", "completed": "bool", "ticks": "int64",
                "stop_reason": "string",
-               "wall_s": "float64", "link_s": "float64", "link_reused": "bool", "worker": "string",
+               "wall_s": "float64", "cpu_s": "float64", "link_s": "float64", "link_reused": "bool",
+               "worker": "string",
                "pid": "int64", "started_at": "string", "finished_at": "string", EXTRA: "string"}
 #: metric names that end in a unit: floats (the probe reports them None before a detection)
 UNIT_SUFFIXES = ("_s", "_m", "_mps", "_radps", "_rad", "_per_hour", "_hours", "_kg", "_kgm2", "_nm",

@@ -149,6 +149,7 @@ def run_variant(v: dict[str, Any], pool: LinkPool | None = None) -> dict[str, An
         pool = process_pool(v.get("reuse", True))
     started = _now()
     t0 = time.perf_counter()
+    c0 = time.process_time()  # the worker process's CPU: the run and its event loop's wake-ups
     pool.last_s, pool.last_reused = 0.0, False
     row = base_row(v)
     res = None
@@ -189,6 +190,6 @@ def run_variant(v: dict[str, Any], pool: LinkPool | None = None) -> dict[str, An
                stop_reason=res.stop_reason if res is not None else None)
     keep = v.get("metrics")
     row.update({m: metrics.get(m) for m in keep} if keep is not None else metrics)
-    row.update(wall_s=time.perf_counter() - t0, link_s=pool.last_s, link_reused=pool.last_reused,
+    row.update(wall_s=time.perf_counter() - t0, cpu_s=time.process_time() - c0, link_s=pool.last_s, link_reused=pool.last_reused,
                worker=_worker_name(), pid=os.getpid(), started_at=started, finished_at=_now())
     return row
