@@ -171,9 +171,11 @@ def campaign_page(report_dir: str | Path, results_dir: str | Path, text: str,
     from wmr_hil.campaign.store import read_manifest
     manifest = read_manifest(results_dir)  # the report already read it: it is there
     prov = {"results folder": str(results_dir)}
-    for k in ("name", "campaign_file", "campaign_sha256", "runs", "format", "created"):
+    for k, label in (("name", "campaign"), ("campaign_file", "campaign file"),
+                     ("campaign_sha256", "campaign file sha256"), ("runs", "runs"),
+                     ("format", "rows format"), ("created", "created")):
         if manifest.get(k) is not None:
-            prov[f"campaign {k.replace('_', ' ')}"] = str(manifest[k])
+            prov[label] = str(manifest[k])
     if manifest.get("base_files"):
         prov["base scenarios"] = str(manifest["base_files"])
     if manifest.get("swept"):
