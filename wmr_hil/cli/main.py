@@ -65,7 +65,7 @@ def cmd_run(args: argparse.Namespace, stop: StopSignals) -> int:
                            record_format=args.format or "csv",
                            duration_s=args.duration, realtime=args.realtime, clock=clock,
                            watchdog_timeout_s=args.watchdog_ms / 1e3, telemetry=telemetry,
-                           max_plant_lag_s=args.max_plant_lag_ms / 1e3,
+                           max_plant_lag_s=args.max_plant_lag_ms / 1e3, max_missed_fraction=0.5,
                            stop=stop, **({"live": live} if live is not None else {}))
     except WmrHilError as exc:
         res = getattr(exc, "result", None)

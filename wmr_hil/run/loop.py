@@ -139,7 +139,7 @@ def run_loop(link: Link, controller: Controller, faults: Any, dt_s: float,
              on_tick: Callable[[int, float], None] | None = None, telemetry: Any = None,
              handle_signals: bool = False, isolator: Any = None,
              stop: StopSignals | None = None, max_plant_lag_s: float | None = 0.2,
-             max_missed_fraction: float | None = 0.5) -> RunResult:
+             max_missed_fraction: float | None = None) -> RunResult:
     """Run ``duration_s`` at period ``dt_s`` on ``clock`` (default: virtual).
 
     ``faults``: what the fault layer applies (see :func:`as_fault_layer`). ``stop``: the
@@ -147,7 +147,8 @@ def run_loop(link: Link, controller: Controller, faults: Any, dt_s: float,
     for this run). Whatever ends the run, zero torque is commanded and, with a recorder,
     written as the recording's last row (at the time of the last measurement).
     ``max_plant_lag_s``, ``max_missed_fraction``: the wall clock's real-time supervision
-    (module docstring); None switches either off."""
+    (module docstring); None switches either off (the host check is off unless asked for:
+    ``wmr-hil run --realtime`` asks for 0.5)."""
     if not (dt_s > 0 and _FINITE(dt_s)):
         raise ValueError(f"dt_s: must be a finite period > 0, got {dt_s!r}")
     for name, v in (("max_plant_lag_s", max_plant_lag_s), ("max_missed_fraction", max_missed_fraction)):
