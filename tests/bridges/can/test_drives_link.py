@@ -187,7 +187,7 @@ def test_cia402_fault_reset_on_request_brings_a_faulted_drive_up(tmp_path):
         "fault reset sent (cia402.fault_reset = true)"]
 
 
-@pytest.mark.parametrize("fault_reset", [False, True])
+@pytest.mark.parametrize("fault_reset", [False, pytest.param(True, marks=pytest.mark.slow)])
 def test_cia402_drive_booting_in_fault_gives_the_same_message_every_time(tmp_path, fault_reset):
     """The EMCY at boot is kept, not a stop (the race the issue saw: EMCY abort or the
     statusword refusal); three bring-ups, one message."""
@@ -264,7 +264,8 @@ def test_cia402_statusword_leaving_operation_enabled_is_a_safe_stop(tmp_path):
     assert 100 <= res.ticks <= 102
 
 
-@pytest.mark.parametrize("fw, bits", [("0.5", "0x00000040 (MOTOR_FAILED)"), ("0.6", "0x00000020 (DRV_FAULT)")])
+@pytest.mark.parametrize("fw, bits", [("0.5", "0x00000040 (MOTOR_FAILED)"),
+                                     pytest.param("0.6", "0x00000020 (DRV_FAULT)", marks=pytest.mark.slow)])
 def test_odrive_axis_error_latched_at_boot_is_refused_by_name_and_nothing_cleared(tmp_path, fw, bits):
     link = make_link(tmp_path, "odrive", sections={"sim": {"misbehave": {"right": "boot_error"}},
                                                    "odrive": {"firmware": fw}})

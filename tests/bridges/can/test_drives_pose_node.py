@@ -10,15 +10,17 @@ import pytest
 
 from wmr_hil.exceptions import LinkInitializationError, LinkTimeoutError
 
-from drives_helpers import PROFILES, Listener, make_link  # noqa: E402
+from drives_helpers import Listener, make_link  # noqa: E402
 from test_drives_link import bus_of, run  # noqa: E402
 from test_drives_senders import zero_torque_last  # noqa: E402
 
 pytestmark = pytest.mark.can
 
 
-@pytest.mark.parametrize("profile", PROFILES)
-@pytest.mark.parametrize("heartbeat, start", [("none", 200), ("canopen", 77)])
+@pytest.mark.parametrize("profile, heartbeat, start", [
+    ("cia402", "none", 200), pytest.param("odrive", "none", 200, marks=pytest.mark.slow),
+    pytest.param("cia402", "canopen", 77, marks=pytest.mark.slow),
+    pytest.param("odrive", "canopen", 77, marks=pytest.mark.slow)])
 def test_a_pose_node_of_another_make_runs(tmp_path, profile, heartbeat, start):
     link = make_link(tmp_path, profile, sections={
         "pose": {"heartbeat": heartbeat},
@@ -40,7 +42,7 @@ def test_a_node_without_heartbeat_is_refused_naming_the_setting(tmp_path):
         "\"wmr\"; a node that sends only its pose frames: pose.heartbeat = \"none\") within 0.3 s")
 
 
-@pytest.mark.parametrize("profile", PROFILES)
+@pytest.mark.parametrize("profile", ["cia402", pytest.param("odrive", marks=pytest.mark.slow)])
 def test_a_pose_node_that_stops_is_a_safe_stop(tmp_path, profile):
     link = make_link(tmp_path, profile, sections={
         "link": {"response_timeout_s": 0.2}, "pose": {"heartbeat": "none"},

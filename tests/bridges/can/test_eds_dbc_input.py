@@ -73,8 +73,10 @@ def test_a_malformed_eds_is_exit_2_from_validate_drives_check_and_run(tmp_path, 
 
 
 @pytest.mark.parametrize("profile", ["cia402", "odrive", "wmr"])
-@pytest.mark.parametrize("case, data", [("garbage", b"this is not a DBC\nBO_ x y z\n"),
-                                        ("binary", bytes(range(256)) * 4), ("empty", b"")])
+@pytest.mark.parametrize("case, data", [
+    ("garbage", b"this is not a DBC\nBO_ x y z\n"),
+    pytest.param("binary", bytes(range(256)) * 4, marks=pytest.mark.slow),
+    pytest.param("empty", b"", marks=pytest.mark.slow)])
 def test_a_garbage_bus_dbc_is_exit_2_on_every_profile(tmp_path, profile, case, data):
     dbc = tmp_path / f"{case}.dbc"
     dbc.write_bytes(data)
@@ -90,7 +92,7 @@ def test_a_garbage_bus_dbc_is_exit_2_on_every_profile(tmp_path, profile, case, d
     assert code == 2 and "bus.dbc: " in err and str(dbc) in err and "Traceback" not in err, err
 
 
-# -- the readers fuzzed (bounded: 60 examples each; the EDS one in the slow tier) ---------------
+# -- the readers fuzzed (bounded: 60 examples each, slow tier) ----------------------------------
 
 _LINES = st.lists(st.one_of(
     st.sampled_from(TEXT.splitlines()[:200]),
@@ -115,6 +117,7 @@ def test_the_eds_reader_never_raises(tmp_path, lines, cut):
 _DBC_TEXT = (CAN_CONFIG_DIR / "cia402_cst.dbc").read_text()
 
 
+@pytest.mark.slow
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(data=st.binary(max_size=64), at=st.integers(0, len(_DBC_TEXT)), drop=st.integers(0, 200))
 def test_the_dbc_reader_never_raises(tmp_path, data, at, drop):

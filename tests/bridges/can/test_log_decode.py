@@ -19,7 +19,8 @@ from test_can_link import can_link, case2_like, controller  # noqa: E402
 
 pytestmark = pytest.mark.can
 
-CASES = [("cia402", "0.5"), ("odrive", "0.5"), ("odrive", "0.6"), ("wmr", None)]
+CASES = [("cia402", "0.5"), ("odrive", "0.5"),
+         pytest.param("odrive", "0.6", marks=pytest.mark.slow), pytest.param("wmr", None, marks=pytest.mark.slow)]
 
 
 def _link(tmp_path, profile, fw, mode="lockstep"):
