@@ -69,7 +69,13 @@ def check_mapping_file(path: str | Path, link_cls: Any = None) -> dict[str, Any]
     if mp.motion_probe and link_cls is not None:  # against the plant's motion, as a run checks it
         from .probe import PHASE_STEPS
 
-        link_cls(plant_config=path).close()  # raises FmuMappingError naming each field that disagrees
+        from .mapping import FmuMappingError
+
+        try:
+            link_cls(plant_config=path).close()  # raises FmuMappingError naming each field that disagrees
+        except FmuMappingError as exc:  # with the declared units' advice, which often says why
+            raise FmuMappingError(exc.problems + [f"(the FMU's declared unit) {w}" for w in warnings],
+                                  source=exc.source) from None
         lines.append(f"  motion probe ({2 * PHASE_STEPS} steps of 1 ms open loop from rest at the origin, "
                      "robot.toml): the pose, the body velocities and the commands agree")
     return {"kind": "plant mapping", "lines": lines, "warnings": warnings}

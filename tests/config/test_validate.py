@@ -98,8 +98,10 @@ def test_mapping_errors_name_the_field_and_are_exit_2(zephyr, old, new, frag):
 @pytest.mark.fmu
 def test_a_scale_that_disagrees_with_the_fmus_unit_is_a_warning(zephyr):
     code, out, err = run_cli("validate", zephyr('variable = "pos.x", scale = 0.001', 'variable = "pos.x"'))
-    assert code == 0
-    assert ("warning: " in err and "measurements.x_m: FMU variable 'pos.x' is in 'mm' "
+    # the declared unit's advice is printed, and (issue 19) the motion probe then finds the
+    # position moving 1000 x as fast as v says: refused, exit 2, naming the field
+    assert code == 2 and "measurements.x_m: the position moves" in err and "mm for m" in err, err
+    assert ("measurements.x_m: FMU variable 'pos.x' is in 'mm' "
             "(1 mm = 0.001 SI): ours = scale * fmu wants scale = 0.001") in err
 
 
