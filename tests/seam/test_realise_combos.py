@@ -152,3 +152,38 @@ def test_third_party_fmu_with_a_native_mass_and_no_inertia_input(tmp_path, case1
     scale = [max(abs(row[i]) for row in want) for i in range(5)]
     worst = max(abs(a - b) / scale[i] for ra, rb in zip(want, got) for i, (a, b) in enumerate(zip(ra, rb)))
     assert worst <= 1e-9, worst
+
+
+@pytest.mark.fmu
+@pytest.mark.slow
+def test_case2_interface_on_a_plant_with_only_a_native_mass_isolates_as_our_own(tmp_path, monkeypatch):
+    """Issue 19's symptom: with the mass counted twice, case2_interface isolated "right drive
+    torque" 2.9 s before any fault. ACME with only its payload-mass input mapped (inertia
+    emulated) now detects and isolates as our own FMU, with the same metrics to 1e-6."""
+    import json
+
+    from conftest import ROOT, run_cli
+    from wmr_hil.seam.fmubuild import cached_fmu
+
+    third = ROOT / "tests" / "fmu_thirdparty"
+    monkeypatch.setenv("WMR_HIL_ACME_FMU", str(cached_fmu(third, "3.0")))
+    text = (third / "thirdparty.toml").read_text()
+    inertia = 'delta_inertia_kgm2 = { variable = "payloadInertia_kgcm2", scale = 10000.0 }\n'
+    assert inertia in text
+    mass_only = tmp_path / "acme_mass_only.toml"
+    mass_only.write_text(text.replace(inertia, ""))
+    rows = {}
+    for name, extra in (("own", ()), ("acme", ("--plant-config", str(mass_only)))):
+        out = tmp_path / f"{name}.json"
+        code, _, err = run_cli("compare", "case2_interface", "--controllers-list", "ftc", "--json", str(out), *extra)
+        assert code == 0, err
+        doc = json.loads(out.read_text())
+        rows[name] = doc["controllers"]["ftc"]
+    assert doc["realisation"]["delta_mass_kg"]["how"] == "native"
+    assert doc["realisation"]["delta_inertia_kgm2"]["how"] == "emulated"
+    own, acme = rows["own"], rows["acme"]
+    for k in ("isolation_channel", "isolation_time_s", "fault_detection_time_s", "missed_detections"):
+        assert acme[k] == own[k], (k, own[k], acme[k])
+    assert own["isolation_time_s"] >= 8.0  # after the fault's onset
+    for k in ("rmse_position_m", "max_position_error_m"):
+        assert abs(acme[k] - own[k]) <= 1e-6 * own[k], (k, own[k], acme[k])
