@@ -46,7 +46,7 @@ sys.path.insert(0, str(ROOT))
 
 from wmr_hil.campaign.execute import run_campaign  # noqa: E402
 from wmr_hil.campaign.store import read_rows  # noqa: E402
-from wmr_hil.campaign.task import LinkPool, run_variant  # noqa: E402
+from wmr_hil.campaign.task import TIMING_COLUMNS, LinkPool, run_variant  # noqa: E402
 from wmr_hil.campaign.variants import load_campaign  # noqa: E402
 
 SWEEP = ROOT / "configs" / "campaigns" / "observer_sweep.toml"
@@ -161,7 +161,7 @@ def fmu_reuse(c, n: int, rounds: int = 3) -> None:
         for reuse in (False, True):
             t, rows[reuse] = sequential(c, reuse=reuse)
             per[reuse].append(t / n)
-    skip = ("wall_s", "link_s", "link_reused", "started_at", "finished_at")
+    skip = TIMING_COLUMNS  # when, where, how long: all else must be equal
     same = all({k: v for k, v in a.items() if k not in skip} == {k: v for k, v in b.items() if k not in skip}
                for a, b in zip(rows[False], rows[True]))
     new, kept = statistics.median(per[False]) * 1e3, statistics.median(per[True]) * 1e3
