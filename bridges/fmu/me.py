@@ -103,6 +103,14 @@ class MeExchange:
         self._solver = None
 
     def _initialize(self) -> None:
+        lag = getattr(self.robot, "motor_time_constant_s", 0.0)
+        if self.mapping.builtin is not None and lag:  # the own plant's motor torques are no ME states
+            from wmr_hil.exceptions import LinkConfigError
+
+            raise LinkConfigError(
+                f"{self.mapping.source}: fmu.interface = \"model-exchange\": robot.motor_time_constant_s = "
+                f"{lag!r}, but the project's plant FMU has motor lag in co-simulation only; use "
+                f"interface = \"co-simulation\" for this robot")
         super()._initialize()  # parameters, initialization mode, inputs, exit
         s = self._slave
         try:

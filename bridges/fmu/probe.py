@@ -308,9 +308,13 @@ def probe_at_start(link) -> None:
 
     from .mapping import FmuMappingError
 
+    from wmr_hil.exceptions import BadInputError
+
     try:
         link._instantiate()
         link._initialize()
+    except BadInputError:
+        raise
     except (LinkInitializationError, PlantError):
         return  # not the probe's to judge: start() meets (and reports) it again
     problems = probe_link(link)

@@ -114,3 +114,9 @@ def test_case1_closed_loop_on_model_exchange_matches_cosimulation(tmp_path):
         for k in ("rmse_position_m", "max_position_error_m", "rmse_theta_rad"):
             a, b = docs["cs"][k], docs[name][k]
             assert abs(a - b) <= tol, (name, k, a, b)
+
+
+def test_motor_lag_on_the_own_plant_is_refused_on_model_exchange():
+    with pytest.raises(BadInputError, match=r"robot.motor_time_constant_s = 0.005, but the project's plant FMU "
+                                            r"has motor lag in co-simulation only"):
+        FmuLink(RobotParams(motor_time_constant_s=0.005), plant_config=mapping(interface="model-exchange"))
