@@ -302,8 +302,9 @@ def check_initial(link, m) -> None:
 
 
 def probe_at_start(link) -> None:
-    """Instantiate and initialize ``link``'s FMU, probe it, leave it at zero torque for
-    start() to reset; raise FmuMappingError (exit 2) naming every field that disagrees."""
+    """Instantiate and initialize ``link``'s FMU, probe it, leave it at zero torque (and
+    initialized) for start() to reset; raise FmuMappingError (exit 2) naming every field
+    that disagrees."""
     from wmr_hil.exceptions import LinkInitializationError, PlantError
 
     from .mapping import FmuMappingError
@@ -318,8 +319,7 @@ def probe_at_start(link) -> None:
     except (LinkInitializationError, PlantError):
         return  # not the probe's to judge: start() meets (and reports) it again
     problems = probe_link(link)
-    link.command_zero()
-    link._running = False
+    link.command_zero()  # and left initialized: a release terminates it first, start() resets it
     if problems:
         raise FmuMappingError(problems, source=link.mapping.source)
     link._probed_for = (repr(link.robot), repr(link.initial))
