@@ -51,8 +51,19 @@ OUTCOMES: dict[str, tuple[str, str]] = {
     "case1_realistic": (REFUSED, REFUSED),
     "circle_half_torque_realistic": (REFUSED, REFUSED),
 }
-#: a scenario longer than this runs its first LONG_S seconds here (the 1 h run: CI budget)
+#: the robustness variants (issue 24: a plant robot other than the controllers' model, a
+#: noise model other than the truth, gyro drift, coarse localisation): on the plant side
+#: they are case 2's lidar study (the velocity losses: refused) or the fault-free hour
+#: (runs; the radii at the seam, mass and track through the plant's parameters)
+VARIANTS = ("coarse", "gyro_drift", "left_plus2", "noise_double", "noise_half", "outliers",
+            "radius_minus2", "radius_plus2", "right_minus2", "track_plus2")
+OUTCOMES.update({f"case2_lidar_{v}": (REFUSED, REFUSED) for v in VARIANTS})
+OUTCOMES.update({f"fault_free_1h_lidar_{v}": (RUNS, RUNS) for v in VARIANTS})
+#: a scenario longer than this runs its first LONG_S seconds here (the 1 h run: CI budget);
+#: the fault-free hour's variants their first VARIANT_S (their sensing and robot differ,
+#: the plant side is the same: CI budget)
 LONG_S = 40.0
+VARIANT_S = 5.0
 #: what a refusal's message must name (the fault, and where the fix goes)
 WHY = {
     "bus_off": ("faults[0]: bus fault(s) bus_off exist only on a CAN bus", "--plant can"),
@@ -62,7 +73,7 @@ WHY = {
     "case1_realistic": ("robot: wheel_viscous_friction_nms = 0.01", "not realised by plant 'fmu'",
                         "map them under [parameters]"),
 }
-for _n in ("case2_lidar", "case2_mocap", "case2_ramp_lidar"):
+for _n in ("case2_lidar", "case2_mocap", "case2_ramp_lidar", *(f"case2_lidar_{v}" for v in VARIANTS)):
     WHY[_n] = WHY["case2"]
 WHY["circle_half_torque_realistic"] = WHY["case1_realistic"]
 
@@ -80,7 +91,8 @@ DETECT_S = 0.0005
 LOOSE = {("bus_delay_5ms", "pid"): 1e-2}
 #: real sensing: a rounding-level difference in a wheel's angle flips an encoder count now
 #: and then (16-bit counts: 0.1 rad/s for one tick), and the runs part by ~1e-4
-LOOSE.update({(n, c): 1e-3 for n in ("case1_lidar", "fault_free_1h_lidar")
+LOOSE.update({(n, c): 1e-3 for n in ("case1_lidar", "fault_free_1h_lidar",
+                                      *(f"fault_free_1h_lidar_{v}" for v in VARIANTS))
               for c in ("pid", "ipid", "ftc")})
 METRICS = ("rmse_x_m", "rmse_y_m", "rmse_theta_rad", "rmse_position_m", "max_position_error_m",
            "rmse_position_after_fault_m")
@@ -110,8 +122,9 @@ def runs(mappings):
             opts = None if plant == "own" else {"plant_config": mappings[plant]}
             try:
                 sc = load_scenario(packaged_scenarios()[name])
-                if sc.duration_s > LONG_S:
-                    sc.duration_s = LONG_S
+                limit = VARIANT_S if name.startswith("fault_free_1h_lidar_") else LONG_S
+                if sc.duration_s > limit:
+                    sc.duration_s = limit
                 cache[name, plant] = compare(sc, CONTROLLERS, "fmu", opts)
             except BadInputError as exc:
                 cache[name, plant] = exc
@@ -123,8 +136,8 @@ def test_the_outcome_table_covers_every_shipped_scenario():
     assert set(OUTCOMES) == set(packaged_scenarios()), \
         "a scenario was added or removed: give it its row in OUTCOMES (issue 10)"
     counts = {p: sum(o[i] == RUNS for o in OUTCOMES.values()) for i, p in enumerate(PLANTS)}
-    # of 18; both refuse bus_off, the velocity losses and the robot with friction
-    assert counts == {"acme": 10, "zephyr": 10}
+    # of 38; both refuse bus_off, the velocity losses and the robot with friction
+    assert counts == {"acme": 20, "zephyr": 20}
 
 
 def _check_equal(name, plant, doc, ref):
