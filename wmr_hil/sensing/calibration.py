@@ -40,6 +40,7 @@ from typing import Any
 import numpy as np
 
 from wmr_hil.sensing.adaptive import AdaptiveNoise
+from wmr_hil.sensing.replay import PoseReplay
 
 NC = 10
 IX, IY, IT, IV, IW, IB, IA, IL, IR, IG = range(NC)
@@ -49,7 +50,7 @@ _INF = math.inf
 TRACE_PERIOD_S = 1.0
 
 
-class CalibratingEstimator(AdaptiveNoise):
+class CalibratingEstimator(PoseReplay, AdaptiveNoise):
     """EKF with calibration states and buffered replay; the interface of
     :class:`~wmr_hil.sensing.estimator.PoseEstimator` (``step``, the diagnostics the
     detector reads, the fault modes)."""
@@ -283,33 +284,6 @@ class CalibratingEstimator(AdaptiveNoise):
         self._rejects = 0
         self._update(P[:, :3].copy(), Sinv, nu)
         return nis
-
-    def _pose_arrived(self, stamp: float, zx: float, zy: float, zt: float) -> None:
-        hist = self._hist
-        eps = 0.5 * self.dt
-        if not hist or stamp < hist[0][0] - eps:
-            self.n_too_old += 1
-            return
-        if stamp >= hist[-1][0] - eps:
-            self.pose_nis = self._fuse_pose(zx, zy, zt)
-            e = hist.pop()
-            hist.append(e[:5] + (e[5] + ((zx, zy, zt),),) + e[6:])
-            return
-        later = []
-        while hist[-1][0] > stamp + eps:
-            later.append(hist.pop())
-        e = hist.pop()
-        self._restore(e)
-        for p in e[5]:
-            self._fuse_pose(*p)
-        self.pose_nis = self._fuse_pose(zx, zy, zt)
-        hist.append(e[:5] + (e[5] + ((zx, zy, zt),),) + e[6:])
-        self.replaying = True
-        for e in reversed(later):
-            self._tick(e[0], e[1], e[2], e[3], e[4], live=False, poses=e[5], pin=e[6])
-            for p in e[5]:
-                self._fuse_pose(*p)
-        self.replaying = False
 
     def _restore(self, e: tuple) -> None:
         s, Phi, self._T, P, gint, self._g_t0 = e[7:]

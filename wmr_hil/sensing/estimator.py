@@ -43,13 +43,14 @@ from wmr_hil.sensing.spec import EstimatorSpec  # noqa: F401 (the estimator's se
 
 from wmr_hil.sensing.ekf import IA, IB, IT, IV, IW, IX, IY, N, _R, CovarianceAlgebra  # noqa: F401
 from wmr_hil.sensing.adaptive import AdaptiveNoise
+from wmr_hil.sensing.replay import PoseReplay
 
 _TWO_PI = 2.0 * math.pi
 _PI = math.pi
 _INF = math.inf
 
 
-class PoseEstimator(AdaptiveNoise, CovarianceAlgebra):
+class PoseEstimator(PoseReplay, AdaptiveNoise, CovarianceAlgebra):
     """EKF with buffered replay. ``step(reading, t, dt)`` once per control tick."""
 
     def __init__(self, spec: EstimatorSpec, sensors: Any, robot: Any, dt_s: float,
@@ -318,35 +319,6 @@ class PoseEstimator(AdaptiveNoise, CovarianceAlgebra):
         self.P = out
         self._Pt = tuple(out)
         return nis
-
-    def _pose_arrived(self, stamp: float, zx: float, zy: float, zt: float) -> None:
-        hist = self._hist
-        eps = 0.5 * self.dt
-        if not hist or stamp < hist[0][0] - eps:
-            self.n_too_old += 1  # older than the history: cannot be fused at its time
-            return
-        if stamp >= hist[-1][0] - eps:  # taken this tick: fuse now
-            nis = self._fuse_pose(zx, zy, zt)
-            e = hist.pop()
-            hist.append(e[:5] + (e[5] + ((zx, zy, zt),),) + e[6:])
-            self.pose_nis = nis
-            return
-        # rewind to the tick the pose was taken at, fuse it there, re-run the ticks since
-        later = []
-        while hist[-1][0] > stamp + eps:
-            later.append(hist.pop())
-        e = hist.pop()
-        self._restore(e)
-        for p in e[5]:  # poses fused earlier at that tick, in order (rare)
-            self._fuse_pose(*p)
-        self.pose_nis = self._fuse_pose(zx, zy, zt)
-        hist.append(e[:5] + (e[5] + ((zx, zy, zt),),) + e[6:])
-        self.replaying = True
-        for e in reversed(later):
-            self._tick(e[0], e[1], e[2], e[3], e[4], live=False, poses=e[5], pin=e[6])
-            for p in e[5]:
-                self._fuse_pose(*p)
-        self.replaying = False
 
     def _restore(self, e: tuple) -> None:
         (self.x, self.y, self.th, self.dv, self.dw, self.b, self.a, phi, self._atw, self._T,
