@@ -4,17 +4,15 @@ from __future__ import annotations
 
 import json
 import os
-import select
 import subprocess
 import sys
 import tempfile
-import time
 from dataclasses import asdict
 from pathlib import Path
 from typing import IO, Any
 
 from wmr_hil.exceptions import LinkInitializationError
-from wmr_hil.run.procs import spawn, stop as stop_child
+from wmr_hil.run.procs import spawn, stderr_tail, stop as stop_child, wait_ready as _wait_ready  # noqa: F401
 from wmr_hil.control.params import InitialState, RobotParams
 
 
@@ -40,18 +38,6 @@ def node_command(node_ep: str, robot_id: str, plant: str, robot: RobotParams,
     return cmd
 
 
-def stderr_tail(stderr: IO[bytes] | None) -> str:
-    """``"; its stderr ends with: ..."`` for an error message, or ``""``."""
-    if stderr is None:
-        return ""
-    try:
-        stderr.seek(0)
-        tail = stderr.read()[-1500:].decode("utf-8", "replace").strip()
-    except (OSError, ValueError):
-        return ""
-    return f"; its stderr ends with:\n{tail}" if tail else ""
-
-
 def start_node(cmd: list[str]) -> tuple[subprocess.Popen, IO[bytes]]:
     """Start the node; returns the process and the temporary file its stderr goes to."""
     err = tempfile.TemporaryFile()
@@ -62,26 +48,7 @@ def start_node(cmd: list[str]) -> tuple[subprocess.Popen, IO[bytes]]:
 def wait_ready(proc: subprocess.Popen, err: IO[bytes] | None, deadline: float,
                timeout_s: float) -> None:
     """Wait (until ``deadline``, monotonic) for the node's READY line on its stdout."""
-    out = proc.stdout
-    line = b""
-    while not line.endswith(b"\n"):
-        left = deadline - time.monotonic()
-        if left <= 0:
-            raise LinkInitializationError(
-                f"zenoh: plant node (pid {proc.pid}) not ready within "
-                f"{timeout_s} s{stderr_tail(err)}")
-        r, _, _ = select.select([out], [], [], left)
-        if r:
-            ch = os.read(out.fileno(), 4096)
-            if not ch:
-                rc = proc.wait(timeout=5)
-                raise LinkInitializationError(
-                    f"zenoh: plant node exited with code {rc} before it was ready"
-                    f"{stderr_tail(err)}")
-            line += ch
-    if not line.startswith(b"READY"):
-        raise LinkInitializationError(f"zenoh: plant node said {line[:200]!r}, expected READY")
-    out.close()
+    _wait_ready(proc, "zenoh: plant node", err, deadline, timeout_s)
 
 
 def stop_process(p: subprocess.Popen, grace_s: float = 2.0) -> None:

@@ -16,6 +16,8 @@ started it, in every kill order, SIGKILL of the parent included:
   5 s after its parent is gone exits hard.
 
 :func:`stop` ends a child: wait (it may be stopping on its own), SIGTERM, then SIGKILL.
+:func:`wait_ready` waits (bounded) for a node's ``READY`` line; :func:`stderr_tail` quotes
+the end of its stderr in an error message.
 """
 
 from __future__ import annotations
@@ -23,12 +25,13 @@ from __future__ import annotations
 import ctypes
 import ctypes.util
 import os
+import select
 import signal
 import subprocess
 import sys
 import threading
 import time
-from typing import Any
+from typing import IO, Any
 
 from wmr_hil.exceptions import LinkInitializationError
 
@@ -116,3 +119,39 @@ def stop(proc: subprocess.Popen, grace_s: float = 2.0, term_s: float = 5.0) -> i
         if stream is not None and not stream.closed:
             stream.close()
     return proc.returncode
+
+
+def stderr_tail(stderr: IO[bytes] | None) -> str:
+    """``"; its stderr ends with: ..."`` for an error message, or ``""``."""
+    if stderr is None:
+        return ""
+    try:
+        stderr.seek(0)
+        tail = stderr.read()[-1500:].decode("utf-8", "replace").strip()
+    except (OSError, ValueError):
+        return ""
+    return f"; its stderr ends with:\n{tail}" if tail else ""
+
+
+def wait_ready(proc: subprocess.Popen, what: str, err: IO[bytes] | None, deadline: float,
+               timeout_s: float) -> None:
+    """Wait (until ``deadline``, monotonic) for the READY line on ``proc``'s stdout, then
+    close it. ``what`` names the node in the errors (``"zenoh: plant node"``)."""
+    out = proc.stdout
+    line = b""
+    while not line.endswith(b"\n"):
+        left = deadline - time.monotonic()
+        if left <= 0:
+            raise LinkInitializationError(
+                f"{what} (pid {proc.pid}) not ready within {timeout_s} s{stderr_tail(err)}")
+        r, _, _ = select.select([out], [], [], left)
+        if r:
+            ch = os.read(out.fileno(), 4096)
+            if not ch:
+                rc = proc.wait(timeout=5)
+                raise LinkInitializationError(
+                    f"{what} exited with code {rc} before it was ready{stderr_tail(err)}")
+            line += ch
+    if not line.startswith(b"READY"):
+        raise LinkInitializationError(f"{what} said {line[:200]!r}, expected READY")
+    out.close()
