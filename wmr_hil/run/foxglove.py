@@ -37,7 +37,7 @@ from operator import itemgetter
 from pathlib import Path
 from typing import Any, Sequence
 
-from wmr_hil.run.mcap_record import CHANNELS, jsonable
+from wmr_hil.run.mcap_record import CHANNELS, json_template, json_with_nulls, jsonable
 
 #: the MCAP header's profile: a custom profile name (the MCAP spec reserves ros1/ros2 only)
 PROFILE = "wmr-hil-foxglove"
@@ -115,7 +115,7 @@ class FoxgloveStream:
             schema = {"title": f"wmr_hil{topic.replace('/', '.')}", "type": "object",
                       "properties": {f: {"type": ["number", "null"]} for f in fields}}
             chan = fg.Channel(topic, schema=schema, context=c)
-            tmpl = "{" + ",".join(f'"{f}":%r' for f in fields) + "}"  # repr of a finite float is JSON
+            tmpl = json_template(fields)
             self.numeric.append((chan.base, itemgetter(*(idx[f] for f in fields)), fields, tmpl))
         self.errors = fg.Channel("/errors", context=c, schema={
             "title": "wmr_hil.errors", "type": "object",
@@ -197,9 +197,8 @@ class FoxgloveStream:
             s = sum(vals)
             if s - s == 0.0:  # all finite (one test for any NaN or infinity)
                 chan.log((tmpl % vals).encode(), ns)
-            else:  # a faulted sensor's NaN: null, as JSON has no such numbers
-                chan.log(json.dumps({f: (v if math.isfinite(v) else None)
-                                     for f, v in zip(fields, vals)}).encode(), ns)
+            else:  # a faulted sensor's NaN
+                chan.log(json_with_nulls(fields, vals), ns)
         tfs = []
         for src, get in self._pose.items():
             x, y, th = get(row)

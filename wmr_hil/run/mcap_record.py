@@ -76,6 +76,17 @@ def jsonable(obj: Any) -> Any:
     return obj if isinstance(obj, (str, int, float, bool)) or obj is None else str(obj)
 
 
+def json_template(fields: Sequence[str]) -> str:
+    """A ``%``-template of one JSON object of ``fields`` (the repr of a finite float is
+    JSON, so a row of finite values is ``template % values``: the recorders' fast path)."""
+    return "{" + ",".join(f'"{f}":%r' for f in fields) + "}"
+
+
+def json_with_nulls(fields: Sequence[str], vals: Sequence[float]) -> bytes:
+    """A row with NaN or inf (a faulted sensor) as JSON: null, as JSON has no such numbers."""
+    return json.dumps({f: (v if math.isfinite(v) else None) for f, v in zip(fields, vals)}).encode()
+
+
 class McapSink:
     """Writes the Recorder's rows (in ``columns`` order) to ``path`` as MCAP."""
 
@@ -106,7 +117,7 @@ class McapSink:
             sid = self._w.register_schema(name=f"wmr_hil{ch.replace('/', '.')}", encoding="jsonschema",
                                           data=_schema(ch, fields))
             cid = self._w.register_channel(topic=ch, message_encoding="json", schema_id=sid)
-            tmpl = "{" + ",".join(f'"{f}":%r' for f in fields) + "}"
+            tmpl = json_template(fields)
             self._out.append((cid, itemgetter(idx["t_s"], *(idx[c] for c in cols)), tmpl, fields))
         sid = self._w.register_schema(name="wmr_hil.timing", encoding="jsonschema",
                                       data=_schema(TIMING, ("t_s", "wall_s")))
@@ -128,9 +139,8 @@ class McapSink:
             s = sum(vals)
             if s - s == 0.0:  # all finite: repr is JSON
                 data = (tmpl % vals).encode()
-            else:  # NaN or inf (a faulted sensor): null, as JSON has no such numbers
-                data = json.dumps({f: (v if math.isfinite(v) else None)
-                                   for f, v in zip(fields, vals)}).encode()
+            else:  # NaN or inf (a faulted sensor)
+                data = json_with_nulls(fields, vals)
             add(cid, log_time=ns, data=data, publish_time=ns, sequence=seq)
         add(self._timing, log_time=ns, publish_time=ns, sequence=seq,
             data=('{"t_s":%r,"wall_s":%r}' % (t, time.monotonic() - self._t0)).encode())
