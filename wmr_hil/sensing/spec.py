@@ -206,22 +206,30 @@ def sensor_spec(model: SensorsModel | None, default_seed: int) -> tuple[SensorSp
             problems.append(f"sensors.{extra[0]}: preset 'ideal' is the true state every tick "
                             "and takes no sensor tables; use another preset or none")
         return base.with_seed(seed), problems
-    pose = base.pose
-    if model.pose is not None and not model.pose.enabled:
-        pose = None
-    else:
-        pose = _over(pose, model.pose, PoseSourceSpec, "sensors.pose", problems)
-    enc = _over(base.encoders, model.encoders, EncoderSpec, "sensors.encoders", problems)
-    gyro = base.gyro
-    if model.gyro is not None and not model.gyro.enabled:
-        gyro = None
-    else:
-        gyro = _over(gyro, model.gyro, GyroSpec, "sensors.gyro", problems)
+    pose, enc, gyro = _overlay(base, model, "sensors", problems)
     name = base.name if not any(getattr(model, k) for k in ("pose", "encoders", "gyro")) \
         else f"{base.name}+custom" if model.preset else "custom"
     spec = SensorSpec(name, pose, enc if enc is not None else EncoderSpec(), gyro, seed,
                       ideal=False)
     return spec, problems
+
+
+def _overlay(base: SensorSpec, tables: Any, prefix: str, problems: list[str]) -> tuple:
+    """(pose, encoders, gyro): ``base``'s, each overridden by its table in ``tables`` (a
+    ``[pose]`` or ``[gyro]`` with ``enabled = false`` removes that sensor); problems named
+    under ``prefix``."""
+    pose = base.pose
+    if tables.pose is not None and not tables.pose.enabled:
+        pose = None
+    else:
+        pose = _over(pose, tables.pose, PoseSourceSpec, f"{prefix}.pose", problems)
+    enc = _over(base.encoders, tables.encoders, EncoderSpec, f"{prefix}.encoders", problems)
+    gyro = base.gyro
+    if tables.gyro is not None and not tables.gyro.enabled:
+        gyro = None
+    else:
+        gyro = _over(gyro, tables.gyro, GyroSpec, f"{prefix}.gyro", problems)
+    return pose, enc, gyro
 
 
 def assumed_spec(model: SensorsModel | None, truth: SensorSpec) -> tuple[SensorSpec, list[str]]:
@@ -237,17 +245,7 @@ def assumed_spec(model: SensorsModel | None, truth: SensorSpec) -> tuple[SensorS
     sheet = PRESETS.get(model.preset) if model.preset else None
     if sheet is None:
         sheet = truth
-    pose = sheet.pose
-    if m.pose is not None and not m.pose.enabled:
-        pose = None
-    else:
-        pose = _over(pose, m.pose, PoseSourceSpec, "sensors.model.pose", problems)
-    enc = _over(sheet.encoders, m.encoders, EncoderSpec, "sensors.model.encoders", problems)
-    gyro = sheet.gyro
-    if m.gyro is not None and not m.gyro.enabled:
-        gyro = None
-    else:
-        gyro = _over(gyro, m.gyro, GyroSpec, "sensors.model.gyro", problems)
+    pose, enc, gyro = _overlay(sheet, m, "sensors.model", problems)
     if (pose is None) != (truth.pose is None) or (gyro is None) != (truth.gyro is None):
         problems.append("sensors.model: must have the same sensors as the robot (a pose "
                         "source and a gyro where [sensors] has them), it differs in what exists")
